@@ -1,0 +1,127 @@
+"""Reading sonar logs: :func:`open_log` picks the reader by the file's content.
+
+Each container format is one module with a ``sniff(head) -> bool`` function and a :class:`Log`
+subclass, and one line in :data:`READERS`. Sniffing looks at the first bytes (magic numbers, a
+header row), never at the file name alone.
+"""
+
+from __future__ import annotations
+
+import errno
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from sonarlab.config import parse_mapping, parse_mounting
+from sonarlab.errors import UnsupportedFormatError
+from sonarlab.io import csv as csv_reader
+from sonarlab.io.base import Log, file_sha256
+from sonarlab.types import FieldMapping, LogFormat, Mounting
+
+__all__ = ["READERS", "Log", "ReaderEntry", "file_sha256", "open_log", "sniff_format"]
+
+_SNIFF_BYTES = 1 << 16
+
+
+@dataclass(frozen=True, slots=True)
+class ReaderEntry:
+    """A registered reader: its format name, how to recognise it, and its class."""
+
+    format: LogFormat
+    sniff: Callable[[bytes], bool]
+    reader: type[Log]
+    description: str
+
+
+READERS: tuple[ReaderEntry, ...] = (
+    ReaderEntry("csv", csv_reader.sniff, csv_reader.CsvLog, "CSV text (sonarlab's own, or mapped)"),
+)
+"""Readers in the order they are tried; binary formats with magic numbers go first."""
+
+# Formats recognised by their magic bytes before a reader exists for them, so the error can say
+# what the file is rather than that it is unknown.
+_KNOWN_MAGIC: tuple[tuple[bytes, str], ...] = (
+    (b"\x89MCAP", "an MCAP file"),
+    (b"#ROSBAG V2.0", "a ROS1 bag"),
+    (b"SQLite format 3\x00", "an SQLite database (a ROS2 bag's .db3?)"),
+    (b"BR", "a Blue Robotics ping protocol stream (Ping Viewer .bin?)"),
+)
+
+
+def sniff_format(path: str | Path) -> LogFormat:
+    """The format of the log at ``path``, from its content.
+
+    Raises:
+        FileNotFoundError: no such file.
+        UnsupportedFormatError: no registered reader recognises the file.
+    """
+    p = Path(path)
+    if p.is_dir():
+        msg = "this is a folder, and no reader in this sonarlab reads folders yet"
+        raise UnsupportedFormatError(msg, path=p, hint="point sonarlab at a log file")
+    with p.open("rb") as f:
+        head = f.read(_SNIFF_BYTES)
+    if not head:
+        msg = "the file is empty (0 bytes)"
+        raise UnsupportedFormatError(msg, path=p, hint="check that the recording or export finished")
+    for entry in READERS:
+        if entry.sniff(head):
+            return entry.format
+    what = next((name for magic, name in _KNOWN_MAGIC if head.startswith(magic)), None)
+    formats = ", ".join(f"{e.format} ({e.description})" for e in READERS)
+    if what:
+        msg = f"this looks like {what}, which this version of sonarlab cannot read yet"
+    else:
+        msg = f"not a sonar log sonarlab recognises (it starts with {head[:16]!r})"
+    raise UnsupportedFormatError(msg, path=p, offset=0, hint=f"supported formats: {formats}")
+
+
+def open_log(
+    path: str | Path,
+    topic: str | None = None,
+    mounting: Mounting | Mapping[str, Any] | str | None = None,
+    mapping: FieldMapping | Mapping[str, Any] | None = None,
+    speed_of_sound: float = 1500.0,
+    *,
+    progress: bool = False,
+) -> Log:
+    """Open a sonar log, choosing the reader by the file's content.
+
+    Args:
+        path: The log file.
+        topic: The topic to read, for containers that hold several (ignored by CSV).
+        mounting: How device angles map to the scan convention (0 = sonar axis, + = starboard):
+            a :class:`Mounting`, a dict, or ``"zero=200,direction=1,unit=grad"``. When None, a
+            mounting stored in the log (sonarlab's own CSV) is used, else zero 0, direction +1.
+        mapping: Where a ping's parts are, for CSVs and message types without a built-in
+            adapter: a :class:`FieldMapping` or a dict with its keys.
+        speed_of_sound: m/s, used where ranges derive from sample times.
+        progress: Show a progress bar on stderr while reading.
+
+    Returns:
+        A :class:`Log`; nothing is read beyond the header until you ask for pings or info.
+
+    Raises:
+        FileNotFoundError: no such file.
+        UnsupportedFormatError: the file is no log sonarlab can read.
+        MappingError: the mapping does not fit the file (the message lists what the file has).
+        ConfigError: the mounting is malformed.
+
+    Example:
+        >>> log = open_log("ping360.csv", mapping={"angle": "Angle (gradian)",  # doctest: +SKIP
+        ...     "angle_unit": "grad", "intensities": "Intensity Value *", "ping_rate_hz": 25.0})
+    """
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(errno.ENOENT, "no such log file", str(p))
+    fmt = sniff_format(p)
+    entry = next(e for e in READERS if e.format == fmt)
+    return entry.reader(
+        p,
+        mounting=None if mounting is None else parse_mounting(mounting),
+        mapping=parse_mapping(mapping),
+        topic=topic,
+        speed_of_sound=speed_of_sound,
+        progress=progress,
+    )

@@ -1,0 +1,46 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sonarlab.types import PingBatch
+
+ROOT = Path(__file__).resolve().parent.parent
+DEMO = ROOT / "sonarlab" / "data" / "demo-ping360.csv"
+EXPORT = ROOT / "data_fixtures" / "ping360-export.csv"
+
+
+def make_batch(
+    n: int = 10,
+    width: int = 6,
+    *,
+    unit: str = "grad",
+    seed: int = 0,
+    t0: int = 1_780_308_000_000_000_000,
+) -> PingBatch:
+    """A small batch of pings with integer intensities and varying sample counts."""
+    rng = np.random.default_rng(seed)
+    n_samples = rng.integers(0, width + 1, n).astype(np.int32)
+    n_samples[0] = width
+    inten = rng.integers(0, 256, (n, width)).astype(np.float32)
+    inten[np.arange(width)[None, :] >= n_samples[:, None]] = np.nan
+    raw = rng.uniform(0, 399, n)
+    return PingBatch(
+        t_ns=t0 + np.arange(n, dtype=np.int64) * 50_000_000,
+        raw_angle=raw,
+        angle_rad=np.zeros(n),
+        range_start_m=np.full(n, 0.75, np.float32),
+        range_step_m=np.full(n, 0.0125, np.float32),
+        n_samples=n_samples,
+        intensities=inten,
+        raw_angle_unit=unit,  # type: ignore[arg-type]
+        gain=np.ones(n, np.float32),
+        frequency_hz=np.full(n, 750_000.0, np.float32),
+    )
+
+
+@pytest.fixture
+def batch() -> PingBatch:
+    return make_batch()
