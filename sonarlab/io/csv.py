@@ -384,6 +384,7 @@ class CsvLog(Log):
                 desc=self.path.name,
                 disable=not self.progress,
                 leave=False,
+                delay=1.0,  # only reads that take a while show a bar
             ) as bar,
         ):
             f.seek(lay.data_offset)
