@@ -13,7 +13,7 @@ from __future__ import annotations
 from collections.abc import Mapping as MappingABC
 from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal, get_args
+from typing import Any, Literal, TypeVar, get_args
 
 import numpy as np
 import numpy.typing as npt
@@ -50,6 +50,7 @@ ANGLE_UNITS: tuple[AngleUnit, ...] = get_args(AngleUnit)
 TIME_UNITS: tuple[TimeUnit, ...] = get_args(TimeUnit)
 
 FloatArray = npt.NDArray[np.float64]
+NumT = TypeVar("NumT", bound=np.generic)
 
 
 def _column(name: str, value: object, dtype: type[np.generic], n: int | None) -> npt.NDArray[np.generic]:
@@ -79,6 +80,8 @@ class PingBatch:
         raw_angle_unit: Unit of ``raw_angle``.
         gain: Optional float32[n] gain setting as logged.
         frequency_hz: Optional float32[n] transmit frequency in Hz.
+        log_time_ns: Optional int64[n] log (receive) times, kept beside ``t_ns`` when that is the
+            message header stamp.
     """
 
     t_ns: npt.NDArray[np.int64]
@@ -91,6 +94,7 @@ class PingBatch:
     raw_angle_unit: AngleUnit = "rad"
     gain: npt.NDArray[np.float32] | None = None
     frequency_hz: npt.NDArray[np.float32] | None = None
+    log_time_ns: npt.NDArray[np.int64] | None = None
 
     def __post_init__(self) -> None:
         t = _column("t_ns", self.t_ns, np.int64, None)
@@ -109,6 +113,8 @@ class PingBatch:
             value = getattr(self, name)
             if value is not None:
                 setattr_(self, name, _column(name, value, np.float32, n))
+        if self.log_time_ns is not None:
+            setattr_(self, "log_time_ns", _column("log_time_ns", self.log_time_ns, np.int64, n))
         inten = np.ascontiguousarray(self.intensities, dtype=np.float32)
         if inten.ndim != 2 or inten.shape[0] != n:
             msg = f"PingBatch.intensities must have shape ({n}, max_samples), got {inten.shape}"
@@ -136,7 +142,7 @@ class PingBatch:
         """Return the pings at ``index`` (an integer array, a boolean mask or a slice)."""
         idx = index if isinstance(index, slice) else np.asarray(index)
 
-        def pick(a: npt.NDArray[np.float32] | None) -> npt.NDArray[np.float32] | None:
+        def pick(a: npt.NDArray[NumT] | None) -> npt.NDArray[NumT] | None:
             return None if a is None else a[idx]
 
         return PingBatch(
@@ -150,6 +156,7 @@ class PingBatch:
             raw_angle_unit=self.raw_angle_unit,
             gain=pick(self.gain),
             frequency_hz=pick(self.frequency_hz),
+            log_time_ns=pick(self.log_time_ns),
         )
 
     @staticmethod
@@ -201,6 +208,11 @@ class PingBatch:
                 ]
             )
 
+        logs = [b.log_time_ns for b in batches]
+        log_time = None
+        if all(lt is not None for lt in logs):
+            log_time = np.concatenate([lt for lt in logs if lt is not None])
+
         return PingBatch(
             t_ns=np.concatenate([b.t_ns for b in batches]),
             raw_angle=np.concatenate([b.raw_angle for b in batches]),
@@ -212,6 +224,7 @@ class PingBatch:
             raw_angle_unit=batches[0].raw_angle_unit,
             gain=optional("gain"),
             frequency_hz=optional("frequency_hz"),
+            log_time_ns=log_time,
         )
 
 
@@ -367,13 +380,23 @@ class Problem:
 
 @dataclass(frozen=True, slots=True)
 class TopicInfo:
-    """One stream of messages in a log container (a CSV holds one, named ``csv``)."""
+    """One stream of messages in a log container.
+
+    Attributes:
+        name: The topic (or channel) name.
+        message_type: Its message type as the log names it.
+        message_count: How many messages it holds.
+        t_start_ns: Log time of its first message.
+        t_end_ns: Log time of its last message.
+        adapter: What sonarlab reads it with, or None when it holds no sonar pings it knows.
+    """
 
     name: str
     message_type: str
     message_count: int
     t_start_ns: int | None = None
     t_end_ns: int | None = None
+    adapter: str | None = None
 
 
 @dataclass(frozen=True, slots=True)
