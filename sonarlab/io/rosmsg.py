@@ -331,9 +331,8 @@ def decode_columns(
     lengths = np.fromiter((len(r) for r in raw), dtype=np.int64, count=n)
     ends = np.cumsum(lengths)
     starts = ends - lengths
-    buf = np.frombuffer(b"".join(raw), dtype=np.uint8) if n else np.zeros(0, np.uint8)
-    if buf.size == 0:
-        buf = np.zeros(1, np.uint8)  # keeps gathers of empty messages in bounds
+    # Padding keeps the gathers of bad messages (redirected to offset 0) in bounds.
+    buf = np.frombuffer(b"".join([*raw, bytes(16)]), dtype=np.uint8)
     walker = _Walker(buf, starts, ends, encoding, typestore, set(paths))
     if encoding == "cdr":
         short = lengths < 4

@@ -1,0 +1,180 @@
+"""The vectorized decoder gives what rosbags' own deserializer gives, and survives damage."""
+
+from __future__ import annotations
+
+import struct
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from sonarlab.io.rosmsg import Encoding, Unsupported, columns_from_objects, decode_columns, normalize_type
+
+DEFS = """std_msgs/Header header
+float32 angle
+uint8 gain
+uint16 number_of_samples
+float64 x
+int8 tilt
+uint8[] intensities
+Bin[] bins
+float64[] dd
+int16[3] fixed
+geometry_msgs/Vector3[] directions
+================================================================================
+MSG: custom_sonar/Bin
+float32 distance
+uint8 intensity
+"""
+TYPE = "custom_sonar/msg/Echo"
+PATHS = [
+    "header.stamp.sec",
+    "header.stamp.nanosec",
+    "angle",
+    "gain",
+    "number_of_samples",
+    "x",
+    "tilt",
+    "intensities",
+    "bins[].distance",
+    "bins[].intensity",
+    "dd",
+    "fixed",
+    "directions[].y",
+    "directions[].z",
+]
+
+
+def store(encoding: Encoding) -> Any:
+    ts = get_typestore(Stores.ROS2_HUMBLE if encoding == "cdr" else Stores.ROS1_NOETIC)
+    ts.register(get_types_from_msg(DEFS, TYPE))
+    return ts
+
+
+STORES = {"cdr": store("cdr"), "ros1": store("ros1")}
+
+message_specs = st.lists(
+    st.tuples(
+        st.integers(0, 2**31 - 1),
+        st.text(max_size=7),
+        st.integers(0, 12),
+        st.integers(0, 4),
+        st.integers(0, 3),
+        st.integers(0, 3),
+    ),
+    min_size=1,
+    max_size=12,
+)
+
+
+def build(
+    encoding: Encoding, specs: list[tuple[int, str, int, int, int, int]]
+) -> tuple[list[Any], list[bytes]]:
+    ts = STORES[encoding]
+    t = ts.types
+    msgs = []
+    for i, (sec, frame, n, nb, nd, nv) in enumerate(specs):
+        head: dict[str, Any] = {
+            "stamp": t["builtin_interfaces/msg/Time"](sec=sec, nanosec=i * 7),
+            "frame_id": frame,
+        }
+        if encoding == "ros1":
+            head["seq"] = i
+        msgs.append(
+            t[TYPE](
+                header=t["std_msgs/msg/Header"](**head),
+                angle=np.float32(i * 1.25 - 3),
+                gain=i % 256,
+                number_of_samples=n,
+                x=i / 3.0,
+                tilt=-i % 100,
+                intensities=np.arange(n, dtype=np.uint8) * 3,
+                bins=[
+                    t["custom_sonar/msg/Bin"](distance=np.float32(j / 8), intensity=j + i) for j in range(nb)
+                ],
+                dd=np.arange(nd, dtype=np.float64) - 0.5,
+                fixed=np.array([i, -i, 7], dtype=np.int16),
+                directions=[t["geometry_msgs/msg/Vector3"](x=0.0, y=float(j), z=1.0 + i) for j in range(nv)],
+            )
+        )
+    ser = ts.serialize_cdr if encoding == "cdr" else ts.serialize_ros1
+    return msgs, [bytes(ser(m, TYPE)) for m in msgs]
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+@settings(max_examples=60, deadline=None)
+@given(specs=message_specs)
+def test_decoder_matches_rosbags(
+    encoding: Encoding, specs: list[tuple[int, str, int, int, int, int]]
+) -> None:
+    msgs, raw = build(encoding, specs)
+    fast = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    slow = columns_from_objects(msgs, PATHS)
+    assert not fast.bad.any(), fast.reasons
+    assert set(fast.columns) == set(slow) == set(PATHS)
+    for path in PATHS:
+        a, b = fast.columns[path], slow[path]
+        assert a.ragged == b.ragged, path
+        if a.counts is not None:
+            assert b.counts is not None
+            np.testing.assert_array_equal(a.counts, b.counts, err_msg=path)
+            w = int(a.counts.max()) if len(a.counts) else 0
+            valid = np.arange(w)[None, :] < a.counts[:, None]
+            np.testing.assert_array_equal(a.values[:, :w][valid], b.values[:, :w][valid], err_msg=path)
+        else:
+            np.testing.assert_array_equal(a.values, b.values, err_msg=path)
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_truncated_message_is_marked_bad_and_others_decode(encoding: Encoding) -> None:
+    _, raw = build(encoding, [(1, "a", 5, 2, 1, 1), (2, "bb", 9, 3, 2, 0), (3, "", 4, 0, 0, 2)])
+    raw[1] = raw[1][:-5]
+    got = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    assert got.bad.tolist() == [False, True, False]
+    assert "past the end" in got.reasons[1] or "ends" in got.reasons[1]
+    np.testing.assert_array_equal(got.columns["header.stamp.sec"].values[[0, 2]], [1, 3])
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_huge_length_field_allocates_nothing_big(encoding: Encoding) -> None:
+    _, raw = build(encoding, [(1, "abc", 5, 1, 0, 0), (2, "abc", 6, 1, 0, 0)])
+    b = bytearray(raw[0])
+    # The frame_id length sits right after the stamp: CDR header 4 + 8, ROS1 seq 4 + stamp 8.
+    b[12:16] = struct.pack("<I", 0xFFFFFFF0)
+    raw[0] = bytes(b)
+    got = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    assert got.bad.tolist() == [True, False]
+    assert got.columns["intensities"].values.shape[1] == 6  # sized by the good message only
+
+
+def test_empty_and_short_cdr_messages() -> None:
+    got = decode_columns([b"", b"\x00\x01"], TYPE, STORES["cdr"], encoding="cdr", paths=["angle"])
+    assert got.bad.all()
+    assert "shorter than its CDR header" in got.reasons[0]
+
+
+def test_big_endian_cdr_falls_back() -> None:
+    with pytest.raises(Unsupported):
+        decode_columns(
+            [b"\x00\x00\x00\x00" + bytes(60)], TYPE, STORES["cdr"], encoding="cdr", paths=["angle"]
+        )
+
+
+def test_sequences_of_variable_structs_fall_back() -> None:
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    ts.register(get_types_from_msg("std_msgs/String[] names\n", "x/msg/Names"))
+    raw = bytes(
+        ts.serialize_cdr(
+            ts.types["x/msg/Names"](names=[ts.types["std_msgs/msg/String"](data="a")]), "x/msg/Names"
+        )
+    )
+    with pytest.raises(Unsupported):
+        decode_columns([raw], "x/msg/Names", ts, encoding="cdr", paths=["names[].data"])
+
+
+def test_normalize_type() -> None:
+    assert normalize_type("ping360_sonar/SonarEcho") == "ping360_sonar/msg/SonarEcho"
+    assert normalize_type("ping360_sonar_msgs/msg/SonarEcho") == "ping360_sonar_msgs/msg/SonarEcho"
