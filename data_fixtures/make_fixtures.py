@@ -135,7 +135,20 @@ def generate(root: Path) -> dict[str, dict[str, object]]:
     return golden
 
 
-if __name__ == "__main__":
-    facts = generate(ROOT)
-    for name, fact in facts.items():
+def generate_all(root: Path) -> None:
+    """Every fixture of every format: CSV here, the containers in their gen_* modules."""
+    from data_fixtures import gen_mcap, gen_pingviewer, gen_rosbag  # noqa: PLC0415
+
+    for name, fact in generate(root).items():
         print(f"{name}: {fact}")
+    viewer = gen_pingviewer.generate(root)
+    (root / "data_fixtures" / "pingviewer-golden.json").write_text(
+        json.dumps(viewer, indent=1, ensure_ascii=False) + "\n", encoding="utf-8"
+    )
+    for facts in (viewer, gen_mcap.generate(root), gen_rosbag.generate(root)):
+        for name, fact in facts.items():
+            print(f"{name}: {fact.get('n_pings')} pings")
+
+
+if __name__ == "__main__":
+    generate_all(ROOT)

@@ -818,3 +818,17 @@ def _default_gap_ns(t_ns: npt.NDArray[np.int64]) -> int:
 def _backwards(before_ns: int, after_ns: int, index: int) -> LogFormatError:
     msg = f"ping times go backwards at t_ns={after_ns} (ping {index} of the stream), after t_ns={before_ns}"
     return LogFormatError(msg, hint="sonarlab needs pings in time order: sort the log first")
+
+
+def scanning_mode(table: pd.DataFrame) -> Literal["sector", "continuous", "unknown"]:
+    """How the head moved, from a :func:`scan_table`.
+
+    ``continuous`` if any scan ended at a wrap (360° one way), else ``sector`` if any ended at a
+    reversal, else ``unknown`` (less than a sweep).
+    """
+    reasons = set(table["end_reason"]) | set(table["start_reason"]) if len(table) else set()
+    if "wrap" in reasons:
+        return "continuous"
+    if "reversal" in reasons:
+        return "sector"
+    return "unknown"

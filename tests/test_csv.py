@@ -394,10 +394,14 @@ def test_malformed_csv(tmp_path: Path, text: str, mapping: dict[str, object] | N
     assert "; " in message  # every error says how to fix it
 
 
-def test_unreadable_binary_names_what_it_is(tmp_path: Path) -> None:
+def test_unreadable_binary_is_a_clear_error(tmp_path: Path) -> None:
     path = tmp_path / "x.csv"
-    path.write_bytes(b"\x89MCAP0\r\n" + bytes(64))
-    with pytest.raises(sl.UnsupportedFormatError, match=r"x\.csv@0: this looks like an MCAP file"):
+    path.write_bytes(b"\x7fELF\x02\x01" + bytes(64))
+    with pytest.raises(
+        sl.UnsupportedFormatError,
+        match=r"x\.csv@0: not a sonar log sonarlab recognises \(it starts with b'\\x7fELF"
+        r".*; supported formats: mcap",
+    ):
         sl.open_log(path)
 
 

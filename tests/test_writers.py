@@ -47,7 +47,7 @@ def test_csv_through_write_pings_reads_back(tmp_path: Path) -> None:
 def test_unknown_suffix_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(
         sl.ConfigError,
-        match=r"out\.xlsx: cannot tell the output format .*name the file \.csv or \.parquet",
+        match=r"out\.xlsx: cannot tell the output format .*name the file \.csv, \.parquet, \.mcap or \.bag",
     ):
         write_pings(tmp_path / "out.xlsx", [make_batch(2)])
 

@@ -16,6 +16,9 @@ from typing import Any
 from sonarlab.config import parse_mapping, parse_mounting
 from sonarlab.errors import UnsupportedFormatError
 from sonarlab.io import csv as csv_reader
+from sonarlab.io import mcap as mcap_reader
+from sonarlab.io import pingviewer as pingviewer_reader
+from sonarlab.io import rosbag as rosbag_reader
 from sonarlab.io.base import Log, file_sha256
 from sonarlab.types import FieldMapping, LogFormat, Mounting
 
@@ -35,6 +38,15 @@ class ReaderEntry:
 
 
 READERS: tuple[ReaderEntry, ...] = (
+    ReaderEntry("mcap", mcap_reader.sniff, mcap_reader.McapLog, "MCAP with ROS1 or ROS2 messages"),
+    ReaderEntry("pingviewer", pingviewer_reader.sniff, pingviewer_reader.PingViewerLog, "Ping Viewer .bin"),
+    ReaderEntry("rosbag1", rosbag_reader.sniff_rosbag1, rosbag_reader.Rosbag1Log, "ROS1 bag, format 2.0"),
+    ReaderEntry(
+        "rosbag2",
+        rosbag_reader.sniff_rosbag2,
+        rosbag_reader.Rosbag2Log,
+        "ROS2 bag: its folder (sqlite3 or mcap storage) or its .db3 file",
+    ),
     ReaderEntry("csv", csv_reader.sniff, csv_reader.CsvLog, "CSV text (sonarlab's own, or mapped)"),
 )
 """Readers in the order they are tried; binary formats with magic numbers go first."""
@@ -50,7 +62,7 @@ _KNOWN_MAGIC: tuple[tuple[bytes, str], ...] = (
 
 
 def sniff_format(path: str | Path) -> LogFormat:
-    """The format of the log at ``path``, from its content.
+    """The format of the log at ``path``, from its content (a folder: a ROS2 bag or nothing).
 
     Raises:
         FileNotFoundError: no such file.
@@ -58,8 +70,10 @@ def sniff_format(path: str | Path) -> LogFormat:
     """
     p = Path(path)
     if p.is_dir():
-        msg = "this is a folder, and no reader in this sonarlab reads folders yet"
-        raise UnsupportedFormatError(msg, path=p, hint="point sonarlab at a log file")
+        if rosbag_reader.is_rosbag2_folder(p):
+            return "rosbag2"
+        msg = "this folder is no ROS2 bag (it holds no metadata.yaml, .db3 or .mcap file)"
+        raise UnsupportedFormatError(msg, path=p, hint="point sonarlab at a log file or a ROS2 bag folder")
     with p.open("rb") as f:
         head = f.read(_SNIFF_BYTES)
     if not head:
@@ -89,7 +103,7 @@ def open_log(
     """Open a sonar log, choosing the reader by the file's content.
 
     Args:
-        path: The log file.
+        path: The log file, or a ROS2 bag folder (its ``.db3`` file works too).
         topic: The topic to read, for containers that hold several (ignored by CSV).
         mounting: How device angles map to the scan convention (0 = sonar axis, + = starboard):
             a :class:`Mounting`, a dict, or ``"zero=200,direction=1,unit=grad"``. When None, a

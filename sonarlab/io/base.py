@@ -101,6 +101,10 @@ class Log(ABC):
     def _metadata(self) -> dict[str, str]:
         return {}
 
+    def _identity(self) -> tuple[str, int]:
+        """SHA-256 (hex) and size in bytes of the log's content; a log that is a folder overrides it."""
+        return file_sha256(self.path), self.path.stat().st_size
+
     # -- shared behaviour -------------------------------------------------------------------
 
     def _problem(
@@ -168,11 +172,12 @@ class Log(ABC):
             finite = batch.range_step_m[np.isfinite(batch.range_step_m)]
             if finite.size:
                 steps.append(float(np.median(finite)))
+        sha256, size_bytes = self._identity()
         self._info = LogInfo(
             path=str(self.path),
             format=self.format,
-            sha256=file_sha256(self.path),
-            size_bytes=self.path.stat().st_size,
+            sha256=sha256,
+            size_bytes=size_bytes,
             n_pings=n,
             t_start_ns=t_min,
             t_end_ns=t_max,

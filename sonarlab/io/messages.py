@@ -154,18 +154,31 @@ def make_typestore(dialect: Dialect, definitions: dict[str, str] | None = None) 
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: PLC0415
 
     store = get_typestore(Stores.ROS1_NOETIC if dialect == "ros1" else Stores.ROS2_HUMBLE)
-    builtin: dict[str, Any] = {}
-    for name, (text, _deps) in _DEFINITIONS.items():
-        builtin.update(get_types_from_msg(text, name))
-    store.register({k: v for k, v in builtin.items() if k not in store.fielddefs})
+    standard = set(store.fielddefs)
+    embedded: dict[str, Any] = {}
     for name, text in (definitions or {}).items():
         try:
             types = get_types_from_msg(text, normalize_type(name))
         except Exception as err:  # rosbags raises several parser errors
             msg = f"the embedded definition of {name} does not parse ({err})"
             raise UnsupportedMessageError(msg, hint="the log's schema is damaged or not a ROS .msg") from err
-        fresh = {k: v for k, v in types.items() if k not in store.fielddefs or k == normalize_type(name)}
-        store.register(fresh)
+        for key, value in types.items():
+            embedded.setdefault(key, value)
+    builtin: dict[str, Any] = {}
+    for name, (text, _deps) in _DEFINITIONS.items():
+        builtin.update(get_types_from_msg(text, name))
+    # The log's own definitions (and their dependencies) replace sonarlab's built-in ones, e.g. a
+    # driver version with one more field; the distribution's standard types stay unless the log
+    # names one as a message type.
+    store.register({k: v for k, v in builtin.items() if k not in standard and k not in embedded})
+    mains = {normalize_type(name) for name in definitions or {}}
+    try:
+        store.register({k: v for k, v in embedded.items() if k not in standard or k in mains})
+    except Exception as err:  # rosbags' TypesysError: a standard type defined otherwise
+        msg = f"the log's message definitions conflict with the standard ones ({err})"
+        raise UnsupportedMessageError(
+            msg, hint="the log's schema is damaged or from another ROS version"
+        ) from err
     return store
 
 
@@ -325,17 +338,55 @@ def _sound_speed(cols: dict[str, Column], ctx: Context) -> npt.NDArray[np.float6
     return np.where(np.isfinite(c) & (c > 0), c, ctx.speed_of_sound)
 
 
+def _single_beams(cols: dict[str, Column], spb: npt.NDArray[np.int64]) -> _Pings | None:
+    """The common case without a loop: one beam per message, one dtype, one length for all."""
+    data, rx = cols["image.data"], cols["rx_angles"]
+    codes = cols["image.dtype"].values
+    if data.counts is None or rx.counts is None or not len(codes):
+        return None
+    code = int(codes[0])
+    big = cols["image.is_bigendian"].values
+    same = (codes == code).all() and (big == big[0]).all() and (spb == spb[0]).all()
+    if (
+        not same
+        or code not in _DTYPES
+        or not (cols["image.beam_count"].values == 1).all()
+        or (rx.counts < 1).any()
+    ):
+        return None
+    dt = np.dtype((">" if big[0] else "<") + _DTYPES[code])
+    n = int(spb[0])
+    if not (data.counts == n * dt.itemsize).all() or data.values.shape[1] != n * dt.itemsize:
+        return None
+    m = len(codes)
+    samples = np.ascontiguousarray(data.values).view(dt).reshape(m, n).astype(np.float32)
+    return _Pings(
+        msg_index=np.arange(m),
+        raw_angle=rx.values[:, 0].astype(np.float64),
+        samples=samples,
+        n_samples=np.full(m, n, np.int32),
+        range_start_m=np.full(m, np.nan, np.float32),
+        range_step_m=np.full(m, np.nan, np.float32),
+        gain=None,
+        frequency_hz=None,
+    )
+
+
 def _raw_image_hook(cols: dict[str, Column], p: _Pings, ctx: Context) -> _Pings:
     del p
     spb = cols["samples_per_beam"].values.astype(np.int64)
-    rows = _image_beams(cols, spb)
-    rx = cols["rx_angles"]
-    assert rx.counts is not None
-    angles = []
-    for i, r in enumerate(rows):
-        a = rx.values[i, : rx.counts[i]].astype(np.float64)
-        angles.append(a[: r.shape[0]] if a.size >= r.shape[0] else np.full(r.shape[0], np.nan))
-    out = _expand(cols, rows, angles)
+    fast = _single_beams(cols, spb)
+    if fast is not None:
+        out = fast
+    else:
+        rows = _image_beams(cols, spb)
+        rx = cols["rx_angles"]
+        assert rx.counts is not None
+        angles = []
+        for i, r in enumerate(rows):
+            a = rx.values[i, : rx.counts[i]].astype(np.float64)
+            angles.append(a[: r.shape[0]] if a.size >= r.shape[0] else np.full(r.shape[0], np.nan))
+        out = _expand(cols, rows, angles)
     c = _sound_speed(cols, ctx)[out.msg_index]
     fs = cols["sample_rate"].values.astype(np.float64)[out.msg_index]
     s0 = cols["sample0"].values.astype(np.float64)[out.msg_index]
@@ -545,6 +596,8 @@ class MessageDecoder:
         """
         decoded = self._columns(raw)
         good = np.flatnonzero(~decoded.bad)
+        if not len(good):  # every message is bad: no columns to check or read
+            return PingBatch.empty(self.adapter.raw_angle_unit), decoded.reasons
         cols = decoded.columns
         if len(good) < len(raw):
             cols = {k: _take(c, good) for k, c in cols.items()}
@@ -555,6 +608,13 @@ class MessageDecoder:
                 msg = f"{self.msgtype} has no field {path!r}"
                 raise UnsupportedMessageError(
                     msg, hint="fix the mapping's field path (dots into messages, [] into arrays)"
+                )
+        for path in a.extra_paths:  # what the hook reads: a log may define the type otherwise
+            if path not in cols:
+                msg = f"{self.msgtype} as the log defines it has no field {path!r}, which {a.name} reads"
+                raise UnsupportedMessageError(
+                    msg,
+                    hint="describe the type with a mapping (--map type=.. angle=.. intensities=..)",
                 )
         n = len(good)
         if m.intensities is not None:
@@ -610,8 +670,10 @@ class MessageDecoder:
                 msg, hint="map intensities to an array field, e.g. intensities or bins[].intensity"
             )
         width = inten.values.shape[1]
-        valid = np.arange(width)[None, :] < inten.counts[:, None]
-        samples = np.where(valid, inten.values, np.nan).astype(np.float32)
+        # One conversion pass; NaN is written past each ping's samples only where a ping is short.
+        samples = inten.values.astype(np.float32)
+        if not (inten.counts == width).all():
+            samples[np.arange(width)[None, :] >= inten.counts[:, None]] = np.nan
 
         def per_msg(value: str | float | None, scale: float = 1.0) -> npt.NDArray[np.float32] | None:
             if value is None:
@@ -676,8 +738,10 @@ def _scatter(c: Column, keep: npt.NDArray[np.int64], n: int) -> Column:
 
 
 def _sample_dtype(values: npt.NDArray[np.float32]) -> tuple[int, str]:
-    """The narrowest image dtype code that holds every value exactly."""
+    """The narrowest image dtype code that holds every value exactly (NaN and inf need float32)."""
     finite = values[np.isfinite(values)]
+    if finite.size < values.size:
+        return 8, "f4"
     if finite.size == 0 or np.all(finite == np.round(finite)):
         lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 0.0)
         for code, (dt, a, b) in {
@@ -757,7 +821,9 @@ def encode_pings(
     image_t = types[name]
     info_t = types["marine_acoustic_msgs/msg/PingInfo"]
     data_t = types["marine_acoustic_msgs/msg/SonarImageData"]
-    code, dt = _sample_dtype(batch.intensities)
+    # Only the samples each ping holds: the NaN past its n_samples is padding, not data.
+    held = np.arange(batch.max_samples)[None, :] < batch.n_samples[:, None]
+    code, dt = _sample_dtype(batch.intensities[held])
     empty = np.zeros(0, np.float32)
     for i in range(len(batch)):
         n = int(batch.n_samples[i])

@@ -20,9 +20,9 @@ values; a corrupt length can never make the decoder allocate more than the batch
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -31,6 +31,7 @@ __all__ = [
     "Column",
     "Decoded",
     "Encoding",
+    "Packed",
     "Unsupported",
     "columns_from_objects",
     "decode_columns",
@@ -229,13 +230,7 @@ class _Walker:
         if path in self.wanted:
             width = int(count.max()) if len(count) else 0
             if width:
-                j = np.arange(width)
-                valid = j[None, :] < count[:, None]
-                byte_idx = self.pos[:, None, None] + (j[:, None] * size + np.arange(size))[None, :, :]
-                byte_idx = np.where(valid[:, :, None], byte_idx, 0)
-                raw = self.buf[byte_idx]
-                values = raw.view(np.dtype("<" + dtype)).reshape(len(count), width)
-                values = np.where(valid, values, 0).astype(values.dtype)
+                values = _rows(self.buf, self.pos, count, width, np.dtype("<" + dtype))
             else:
                 values = np.zeros((len(count), 0), dtype=np.dtype("<" + dtype))
             self.columns[path] = Column(values, count.copy())
@@ -304,6 +299,90 @@ class _Walker:
         self.pos = self.pos + nbytes
 
 
+def _rows(
+    buf: npt.NDArray[np.uint8],
+    pos: npt.NDArray[np.int64],
+    count: npt.NDArray[np.int64],
+    width: int,
+    dt: np.dtype[Any],
+) -> npt.NDArray[Any]:
+    """Each message's ``count`` values of ``dt`` from ``pos``, as an ``(n, width)`` block padded with zeros.
+
+    When every message holds ``width`` values at a fixed stride (messages of one length, the
+    usual case), the block is a read-only strided view of ``buf``: no index arrays, no copy.
+    Otherwise the valid bytes are gathered in row order with one flat index (a byte each) and
+    scattered into the block.
+    """
+    n = len(pos)
+    size = dt.itemsize
+    if (count == width).all():
+        step = int(pos[1] - pos[0]) if n > 1 else 0
+        if step >= 0 and (n == 1 or bool((np.diff(pos) == step).all())):
+            first = int(pos[0])
+            view = np.lib.stride_tricks.as_strided(
+                buf[first:], shape=(n, width * size), strides=(step, 1), writeable=False
+            )
+            return view.view(dt)
+    nbytes = count * size
+    row_first = np.cumsum(nbytes) - nbytes
+    flat = np.repeat(pos - row_first, nbytes) + np.arange(int(nbytes.sum()))
+    values = np.zeros((n, width), dtype=dt)
+    values[np.arange(width)[None, :] < count[:, None]] = buf[flat].view(dt)
+    return values
+
+
+class Packed(Sequence[memoryview]):
+    """Serialized messages lying in one buffer: message ``i`` is ``buf[starts[i]:ends[i]]``.
+
+    A reader that holds many messages in one block (an MCAP chunk) passes this instead of a list
+    of slices, and :func:`decode_columns` reads the block in place: no per-message objects and
+    no copy. Indexing gives a ``memoryview`` of one message (for the message-by-message
+    fallback), slicing a ``Packed`` of the selection.
+
+    Args:
+        buf: The block, uint8.
+        starts: int64 offset of each message's first byte in ``buf``.
+        ends: int64 offset just past each message's last byte; ``starts <= ends <= len(buf)``.
+
+    Raises:
+        ValueError: the offsets do not fit ``buf``.
+    """
+
+    __slots__ = ("buf", "ends", "starts")
+
+    def __init__(self, buf: npt.NDArray[np.uint8], starts: npt.ArrayLike, ends: npt.ArrayLike) -> None:
+        self.buf = np.asarray(buf, dtype=np.uint8).reshape(-1)
+        self.starts: npt.NDArray[np.int64] = np.asarray(starts, dtype=np.int64).reshape(-1)
+        self.ends: npt.NDArray[np.int64] = np.asarray(ends, dtype=np.int64).reshape(-1)
+        if self.starts.shape != self.ends.shape:
+            msg = f"Packed has {self.starts.size} starts for {self.ends.size} ends"
+            raise ValueError(msg)
+        if self.starts.size and (
+            (self.starts < 0).any() or (self.ends < self.starts).any() or self.ends.max() > self.buf.size
+        ):
+            msg = f"Packed offsets must satisfy 0 <= starts <= ends <= {self.buf.size}"
+            raise ValueError(msg)
+
+    def __len__(self) -> int:
+        return int(self.starts.size)
+
+    @overload
+    def __getitem__(self, index: int) -> memoryview: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> Packed: ...
+
+    def __getitem__(self, index: int | slice) -> memoryview | Packed:
+        if isinstance(index, slice):
+            return Packed(self.buf, self.starts[index], self.ends[index])
+        return self.buf.data[int(self.starts[index]) : int(self.ends[index])]
+
+    def __iter__(self) -> Iterator[memoryview]:
+        view = self.buf.data
+        for s, e in zip(self.starts.tolist(), self.ends.tolist(), strict=True):
+            yield view[s:e]
+
+
 def decode_columns(
     raw: Sequence[bytes | memoryview],
     msgtype: str,
@@ -315,7 +394,8 @@ def decode_columns(
     """Decode the given field paths of many serialized messages of one type at once.
 
     Args:
-        raw: Serialized messages (CDR with its 4-byte header, or ROS1).
+        raw: Serialized messages (CDR with its 4-byte header, or ROS1): a sequence of byte
+            strings, or a :class:`Packed` block read in place.
         msgtype: The type, ``pkg/msg/Type``.
         typestore: A rosbags typestore that knows the type and its dependencies.
         encoding: ``cdr`` or ``ros1``.
@@ -328,11 +408,17 @@ def decode_columns(
         Unsupported: the layout needs the message-by-message decoder.
     """
     n = len(raw)
-    lengths = np.fromiter((len(r) for r in raw), dtype=np.int64, count=n)
-    ends = np.cumsum(lengths)
-    starts = ends - lengths
-    # Padding keeps the gathers of bad messages (redirected to offset 0) in bounds.
-    buf = np.frombuffer(b"".join([*raw, bytes(16)]), dtype=np.uint8)
+    if isinstance(raw, Packed):
+        # Read in place: no per-message objects, no copy (but for padding a tiny buffer).
+        starts, ends = raw.starts, raw.ends
+        lengths = ends - starts
+        buf = raw.buf if raw.buf.size >= 16 else np.concatenate([raw.buf, np.zeros(16, np.uint8)])
+    else:
+        lengths = np.fromiter((len(r) for r in raw), dtype=np.int64, count=n)
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
+        # Padding keeps the gathers of bad messages (redirected to offset 0) in bounds.
+        buf = np.frombuffer(b"".join([*raw, bytes(16)]), dtype=np.uint8)
     walker = _Walker(buf, starts, ends, encoding, typestore, set(paths))
     if encoding == "cdr":
         short = lengths < 4

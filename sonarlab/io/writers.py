@@ -1,13 +1,15 @@
-"""Writing pings to files: sonarlab's own CSV, and Parquet tables.
+"""Writing pings to files: every format sonarlab reads, plus Parquet tables.
 
-:func:`write_pings` picks the format from the file suffix. Both stream batch by batch.
+:func:`write_pings` picks the format from the output's suffix (or ``format``); :func:`convert`
+copies a log into another format with the provenance a reader needs. Every writer streams batch
+by batch.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -15,10 +17,45 @@ from sonarlab.errors import ConfigError
 from sonarlab.io.csv import write_csv
 from sonarlab.types import Mounting, PingBatch, TimeSource
 
-__all__ = ["WriteFormat", "write_parquet", "write_pings"]
+if TYPE_CHECKING:
+    from sonarlab.io.base import Log
 
-WriteFormat = Literal["csv", "parquet"]
-_SUFFIXES: dict[str, WriteFormat] = {".csv": "csv", ".parquet": "parquet", ".pq": "parquet"}
+__all__ = ["MessageKind", "WriteFormat", "convert", "write_parquet", "write_pings"]
+
+WriteFormat = Literal["csv", "parquet", "mcap", "rosbag1", "rosbag2"]
+MessageKind = Literal["raw_sonar_image", "sonar_echo"]
+Dialect = Literal["ros1", "ros2"]
+Storage = Literal["sqlite3", "mcap"]
+_SUFFIXES: dict[str, WriteFormat] = {
+    ".csv": "csv",
+    ".parquet": "parquet",
+    ".pq": "parquet",
+    ".mcap": "mcap",
+    ".bag": "rosbag1",
+    "": "rosbag2",  # a folder
+}
+
+
+def output_format(path: str | Path, format: WriteFormat | None = None) -> WriteFormat:  # noqa: A002
+    """The format to write ``path`` in: ``format`` if given, else from the suffix.
+
+    ``.csv``, ``.parquet``, ``.mcap``, ``.bag`` (ROS1); a name without a suffix is a ROS2 bag
+    folder.
+
+    Raises:
+        ConfigError: the suffix names no format sonarlab writes.
+    """
+    p = Path(path)
+    fmt = format or _SUFFIXES.get(p.suffix.lower())
+    if fmt is None:
+        msg = f"cannot tell the output format from the suffix {p.suffix!r}"
+        raise ConfigError(
+            msg,
+            path=p,
+            hint="name the file .csv, .parquet, .mcap or .bag, give a folder name for a ROS2 bag, "
+            "or pass --format",
+        )
+    return fmt
 
 
 def write_pings(
@@ -30,39 +67,120 @@ def write_pings(
     time_source: TimeSource = "log",
     mounting: Mounting | None = None,
     metadata: dict[str, str] | None = None,
+    message: MessageKind = "raw_sonar_image",
+    dialect: Dialect = "ros2",
+    storage: Storage = "sqlite3",
+    topic: str = "/sonar",
+    speed_of_sound: float = 1500.0,
 ) -> int:
-    """Write pings to ``path`` as CSV (sonarlab's own format) or Parquet.
+    """Write pings to ``path`` in any format sonarlab reads.
 
     Args:
-        path: Output file; its suffix (``.csv``, ``.parquet``) chooses the format unless given.
+        path: Output file (a folder for a ROS2 bag); its suffix chooses the format unless given.
         pings: The batches to write.
-        format: Force a format.
+        format: Force a format: ``csv``, ``parquet``, ``mcap``, ``rosbag1``, ``rosbag2``.
         max_samples: Sample columns for CSV (see :func:`sonarlab.io.csv.write_csv`).
-        time_source: Recorded with the data.
-        mounting: Recorded with the data.
-        metadata: Provenance recorded with the data.
+        time_source: Recorded with CSV and Parquet data.
+        mounting: Recorded with the data; readers apply it when given no other.
+        metadata: Provenance recorded with the data (source SHA-256, ...).
+        message: ROS message type for MCAP and bags: ``raw_sonar_image``
+            (``marine_acoustic_msgs/RawSonarImage``, lossless) or ``sonar_echo`` (Ping360 driver).
+        dialect: ROS flavour of an MCAP file (``ros2``: CDR; ``ros1``).
+        storage: Storage of a ROS2 bag: ``sqlite3`` or ``mcap``.
+        topic: Topic of the pings in MCAP and bags.
+        speed_of_sound: m/s, recorded with MCAP and bags.
 
     Returns:
         The number of pings written.
 
     Raises:
         ConfigError: the suffix names no format sonarlab writes.
+        ValueError: the pings do not fit the chosen message type.
     """
     p = Path(path)
-    fmt = format or _SUFFIXES.get(p.suffix.lower())
-    if fmt is None:
-        msg = f"cannot tell the output format from the suffix {p.suffix!r}"
-        raise ConfigError(msg, path=p, hint="name the file .csv or .parquet")
+    fmt = output_format(p, format)
     if fmt == "csv":
         return write_csv(
+            p, pings, max_samples=max_samples, time_source=time_source, mounting=mounting, metadata=metadata
+        )
+    if fmt == "parquet":
+        return write_parquet(p, pings, time_source=time_source, mounting=mounting, metadata=metadata)
+    if fmt == "mcap":
+        from sonarlab.io.mcap import write_mcap  # noqa: PLC0415 - each container loads its library
+
+        return write_mcap(
             p,
             pings,
-            max_samples=max_samples,
-            time_source=time_source,
+            topic=topic,
+            message=message,
+            dialect=dialect,
+            speed_of_sound=speed_of_sound,
             mounting=mounting,
             metadata=metadata,
         )
-    return write_parquet(p, pings, time_source=time_source, mounting=mounting, metadata=metadata)
+    from sonarlab.io.rosbag import write_rosbag1, write_rosbag2  # noqa: PLC0415
+
+    if fmt == "rosbag1":
+        return write_rosbag1(
+            p,
+            pings,
+            topic=topic,
+            message=message,
+            speed_of_sound=speed_of_sound,
+            mounting=mounting,
+            metadata=metadata,
+        )
+    return write_rosbag2(
+        p,
+        pings,
+        storage=storage,
+        topic=topic,
+        message=message,
+        speed_of_sound=speed_of_sound,
+        mounting=mounting,
+        metadata=metadata,
+    )
+
+
+def convert(
+    log: Log,
+    output: str | Path,
+    *,
+    format: WriteFormat | None = None,  # noqa: A002
+    start_ns: int | None = None,
+    stop_ns: int | None = None,
+    message: MessageKind = "raw_sonar_image",
+    dialect: Dialect = "ros2",
+    storage: Storage = "sqlite3",
+    topic: str = "/sonar",
+) -> int:
+    """Copy a log's pings (optionally those in ``[start_ns, stop_ns)``) into another format.
+
+    The output records the log's mounting, speed of sound, time source and provenance (source
+    SHA-256 and format), so reading it back gives the same pings and angles.
+
+    Returns:
+        The number of pings written.
+
+    Raises:
+        ConfigError: the output format cannot be told from its name.
+        ValueError: the pings do not fit the chosen message type.
+    """
+    info = log.info()
+    return write_pings(
+        output,
+        log.pings(start_ns, stop_ns),
+        format=format,
+        max_samples=info.n_samples_max,
+        time_source=info.time_source,
+        mounting=log.mounting,
+        metadata={"source_sha256": info.sha256, "source_format": info.format, "source_path": info.path},
+        message=message,
+        dialect=dialect,
+        storage=storage,
+        topic=topic,
+        speed_of_sound=log.speed_of_sound,
+    )
 
 
 def write_parquet(
