@@ -37,9 +37,14 @@ DEFAULT_CONFIG = "sonarlab.toml"
 
 @contextmanager
 def _warnings_as_lines() -> Iterator[None]:
+    seen: set[str] = set()
+
     def show(message: Warning | str, category: type[Warning], *_: object, **__: object) -> None:
         prefix = "warning" if issubclass(category, DataWarning) else category.__name__
-        click.echo(f"{prefix}: {message}", err=True)
+        line = f"{prefix}: {message}"
+        if line not in seen:  # a command that reads a log twice reports its damage once
+            seen.add(line)
+            click.echo(line, err=True)
 
     with warnings.catch_warnings():
         warnings.simplefilter("default")
@@ -168,7 +173,8 @@ def _info_lines(info: LogInfo) -> list[str]:
         f"pings        {info.n_pings:,}",
         f"start        {_iso(info.t_start_ns)}  ({info.t_start_ns} ns)",
         f"end          {_iso(info.t_end_ns)}  ({info.t_end_ns} ns)",
-        f"duration     {info.duration_s:.3f} s",
+        f"duration     {info.duration_s:.3f} s"
+        + (f"  ({(info.n_pings - 1) / info.duration_s:.2f} pings/s)" if info.duration_s > 0 else ""),
         f"time source  {info.time_source}",
         f"angle unit   {info.raw_angle_unit}",
         f"mounting     {info.mounting.describe()}",
@@ -185,7 +191,16 @@ def _info_lines(info: LogInfo) -> list[str]:
             else "range step   unknown (give range_step_m in the mapping)",
         ]
     for topic in info.topics:
-        lines.append(f"topic        {topic.name}  {topic.message_type}  {topic.message_count:,} messages")
+        span = ""
+        if topic.t_start_ns is not None and topic.t_end_ns is not None and topic.message_count > 1:
+            seconds = (topic.t_end_ns - topic.t_start_ns) / 1e9
+            rate = (topic.message_count - 1) / seconds if seconds > 0 else math.nan
+            span = f", {seconds:.1f} s, {rate:.1f} Hz"
+        reader = f"read as {topic.adapter}" if topic.adapter else "not sonar"
+        lines.append(
+            f"topic        {topic.name}  {topic.message_type}  "
+            f"{topic.message_count:,} messages{span}  ({reader})"
+        )
     if info.problems:
         lines.append(f"problems     {len(info.problems)}")
         lines += [
@@ -211,15 +226,31 @@ def info(ctx: click.Context, /, log: Path, as_json: bool, **options: Any) -> Non
       sonarlab info ping360.csv --map angle='Angle (gradian)' --map angle_unit=grad \\
           --map intensities='Intensity Value *' --map ping_rate_hz=25
     """
-    summary = _open(ctx, log, **options).info()
+    from sonarlab.scans import assemble_scans, scan_table, scanning_mode  # noqa: PLC0415
+
+    opened = _open(ctx, log, **options)
+    summary = opened.info()
+    table = scan_table(assemble_scans(opened.pings()))
+    scanning = {
+        "mode": scanning_mode(table),
+        "n_scans": len(table),
+        "n_complete": int(table["complete"].sum()) if len(table) else 0,
+    }
     if as_json:
         from dataclasses import asdict  # noqa: PLC0415
 
         data = asdict(summary)
         data["metadata"] = dict(summary.metadata)
+        data["scanning"] = scanning
         click.echo(json.dumps(data, indent=2, default=_json_default))
     else:
-        click.echo("\n".join(_info_lines(summary)))
+        lines = _info_lines(summary)
+        at = next(i for i, ln in enumerate(lines) if ln.startswith("problems"))
+        lines[at:at] = [
+            f"scanning     {scanning['mode']}",
+            f"scans        {scanning['n_scans']:,} ({scanning['n_complete']:,} complete)",
+        ]
+        click.echo("\n".join(lines))
 
 
 def _json_default(value: object) -> object:
@@ -267,6 +298,85 @@ def pings(
         time_source=summary.time_source,
         mounting=opened.mounting,
         metadata={"source_sha256": summary.sha256, "source_format": summary.format},
+    )
+    click.echo(f"wrote {n:,} pings to {output}")
+
+
+@main.command()
+@click.argument("log", type=click.Path(path_type=Path))
+@click.argument("output", type=click.Path(path_type=Path))
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "parquet", "mcap", "rosbag1", "rosbag2"]),
+    help="Output format (default: from OUTPUT's suffix: .csv .parquet .mcap .bag, or a folder for ROS2).",
+)
+@click.option(
+    "--message",
+    type=click.Choice(["raw_sonar_image", "sonar_echo"]),
+    default="raw_sonar_image",
+    show_default=True,
+    help="ROS message type for MCAP and bags: marine_acoustic_msgs/RawSonarImage (lossless) or the "
+    "Ping360 driver's SonarEcho.",
+)
+@click.option(
+    "--dialect",
+    type=click.Choice(["ros2", "ros1"]),
+    default="ros2",
+    show_default=True,
+    help="ROS flavour of an MCAP output.",
+)
+@click.option(
+    "--storage",
+    type=click.Choice(["sqlite3", "mcap"]),
+    default="sqlite3",
+    show_default=True,
+    help="Storage of a ROS2 bag output.",
+)
+@click.option("--out-topic", default="/sonar", show_default=True, help="Topic of the pings in the output.")
+@click.option("--start-ns", type=int, help="First time to keep (ns since the epoch, inclusive).")
+@click.option("--stop-ns", type=int, help="Time to stop at (ns since the epoch, exclusive).")
+@_log_options
+@click.pass_context
+def convert(
+    ctx: click.Context,
+    /,
+    log: Path,
+    output: Path,
+    fmt: str | None,
+    message: str,
+    dialect: str,
+    storage: str,
+    out_topic: str,
+    start_ns: int | None,
+    stop_ns: int | None,
+    **options: Any,
+) -> None:
+    """Convert a log to another format: MCAP, ROS1 bag, ROS2 bag, CSV or Parquet.
+
+    The output keeps every sample, the mounting, the speed of sound and where it came from, so
+    it reads back to the same pings. An MCAP embeds its message schema, so Foxglove-style viewers
+    open it.
+
+    \b
+    Examples:
+      sonarlab convert 20260601-100000000.bin dive.mcap
+      sonarlab convert dive.bag dive-ros2 --storage mcap --message sonar_echo
+      sonarlab convert dive.mcap dive.csv --topic /ping360/echo
+    """
+    from sonarlab.io.writers import convert as convert_log  # noqa: PLC0415
+
+    opened = _open(ctx, log, **options)
+    n = convert_log(
+        opened,
+        output,
+        format=fmt,  # type: ignore[arg-type]
+        start_ns=start_ns,
+        stop_ns=stop_ns,
+        message=message,  # type: ignore[arg-type]
+        dialect=dialect,  # type: ignore[arg-type]
+        storage=storage,  # type: ignore[arg-type]
+        topic=out_topic,
     )
     click.echo(f"wrote {n:,} pings to {output}")
 
@@ -353,6 +463,199 @@ def scans(
         click.echo(shown.to_string(index=False))
         done = int(table["complete"].sum())
         click.echo(f"{len(table)} scans, {done} complete")
+
+
+@main.group()
+def bottom() -> None:
+    """Fit and inspect sea-bottom models (p1, the distribution of seabed returns).
+
+    \b
+    Examples:
+      sonarlab bottom fit bottom-pass.mcap --scans 0:30 -o bottom.json
+      sonarlab bottom show bottom.json
+    """
+
+
+@bottom.command("fit")
+@click.argument("log", type=click.Path(path_type=Path))
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Model file (JSON).",
+)
+@click.option(
+    "--scans",
+    "scan_range",
+    metavar="START:STOP",
+    help="Fit on scans START..STOP-1 only (indices as `sonarlab scans` lists them).",
+)
+@click.option("--start-ns", type=int, help="Fit on pings at or after this time (ns since the epoch).")
+@click.option("--stop-ns", type=int, help="Fit on pings before this time (ns since the epoch).")
+@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option(
+    "--symbols", "n_symbols", type=int, default=8, show_default=True, help="L, the number of symbols."
+)
+@click.option(
+    "--quantizer",
+    type=click.Choice(["vq", "uniform", "quantile"]),
+    default="vq",
+    show_default=True,
+    help="How feature vectors become symbols.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the quantizer's fit.")
+@_log_options
+@click.pass_context
+def bottom_fit(
+    ctx: click.Context,
+    /,
+    log: Path,
+    output: Path,
+    scan_range: str | None,
+    start_ns: int | None,
+    stop_ns: int | None,
+    half_angle: float | None,
+    n_symbols: int,
+    quantizer: str,
+    seed: int,
+    **options: Any,
+) -> None:
+    """Learn p1 from a stretch of a log that shows only seabed (no pipe).
+
+    The paper learns p1 "beforehand, for instance by manually driving the robot in neighboring
+    regions": choose such a stretch with --scans or --start-ns/--stop-ns.
+
+    \b
+    Example:
+      sonarlab bottom fit dive.mcap --scans 0:30 -o bottom.json
+    """
+    from sonarlab.replay import fit_bottom, parse_scan_range  # noqa: PLC0415
+
+    opened = _open(ctx, log, **options)
+    model = fit_bottom(
+        opened,
+        scans=None if scan_range is None else parse_scan_range(scan_range),
+        start_ns=start_ns,
+        stop_ns=stop_ns,
+        half_angle_rad=None if half_angle is None else math.radians(half_angle),
+        quantizer=quantizer,
+        n_symbols=n_symbols,
+        seed=seed,
+    )
+    model.save(output)
+    prov = model.provenance
+    click.echo(f"fitted p1 on {prov.n_pings:,} pings of {len(prov.scans)} scans; L = {model.n_symbols}")
+    click.echo(f"wrote {output}")
+
+
+@bottom.command("show")
+@click.argument("model_file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+def bottom_show(model_file: Path) -> None:
+    """Print a bottom model: p1, its features, quantizer and provenance.
+
+    \b
+    Example:
+      sonarlab bottom show bottom.json
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+
+    model = BottomModel.load(model_file)
+    prov = model.provenance
+    click.echo(f"model        {model_file}")
+    click.echo(f"symbols      L = {model.n_symbols} ({type(model.quantizer).__name__})")
+    click.echo(f"features     {', '.join(model.features.names)}")
+    click.echo("p1           " + " ".join(f"{p:.3f}" for p in model.p1))
+    click.echo(f"trained on   {prov.n_pings:,} pings of {len(prov.scans)} scans")
+    click.echo(f"source log   {prov.source_sha256 or 'scans (no log)'}")
+    click.echo(f"divergence   {model.options.divergence}, at least {model.options.min_pings} pings per half")
+
+
+@main.command("replay")
+@click.argument("log", type=click.Path(path_type=Path))
+@click.option(
+    "--bottom",
+    "model_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    required=True,
+    help="Bottom model from `sonarlab bottom fit`.",
+)
+@click.option(
+    "-o", "--output", type=click.Path(dir_okay=False, path_type=Path), help="Results file: .csv or .parquet."
+)
+@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option(
+    "--divergence",
+    type=click.Choice(["kl", "symmetric_kl", "js", "hellinger", "chi2"]),
+    help="D in eps = D(v+||p1) - D(v-||p1) (default: the model's, kl).",
+)
+@click.option(
+    "--bootstrap", type=int, default=0, show_default=True, help="Bootstrap replicates per scan (0: none)."
+)
+@click.option("--start-ns", type=int, help="Only pings at or after this time (ns since the epoch).")
+@click.option("--stop-ns", type=int, help="Only pings before this time (ns since the epoch).")
+@_log_options
+@click.pass_context
+def replay_cmd(
+    ctx: click.Context,
+    /,
+    log: Path,
+    model_file: Path,
+    output: Path | None,
+    half_angle: float | None,
+    divergence: str | None,
+    bootstrap: int,
+    start_ns: int | None,
+    stop_ns: int | None,
+    **options: Any,
+) -> None:
+    """Replay the tracking criterion over a log: eps for every scan (paper eq. 6).
+
+    eps > 0 means the pipe is to starboard of the sonar axis, eps < 0 to port.
+
+    \b
+    Example:
+      sonarlab replay dive.mcap --bottom bottom.json -o eps.csv
+    """
+    from dataclasses import replace  # noqa: PLC0415
+
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.replay import replay  # noqa: PLC0415
+
+    if output is not None and output.suffix.lower() not in (".csv", ".parquet", ".pq"):
+        raise click.ClickException(f"{output}: write the results as .csv or .parquet")
+    model = BottomModel.load(model_file)
+    opts = model.options
+    if divergence is not None:
+        opts = replace(opts, divergence=divergence)  # type: ignore[arg-type]
+    if bootstrap:
+        opts = replace(opts, bootstrap=bootstrap)
+    opened = _open(ctx, log, **options)
+    table = replay(
+        opened,
+        model,
+        half_angle_rad=None if half_angle is None else math.radians(half_angle),
+        options=opts,
+        start_ns=start_ns,
+        stop_ns=stop_ns,
+        progress=not ctx.obj["quiet"],
+    )
+    ok = table["status"].isin(["ok", "incomplete"])
+    pos = int((table["eps"] > 0).sum())
+    neg = int((table["eps"] < 0).sum())
+    click.echo(
+        f"{len(table)} scans, eps for {int(ok.sum())}: {pos} starboard (eps > 0), {neg} port (eps < 0)"
+    )
+    if ok.any():
+        click.echo(f"median |eps| {table.loc[ok, 'eps'].abs().median():.3f}")
+    for status, count in table.loc[~ok, "status"].value_counts().items():
+        click.echo(f"  {count} scans without eps: {status}")
+    if output is not None:
+        if output.suffix.lower() == ".csv":
+            table.to_csv(output, index=False)
+        else:
+            table.to_parquet(output, index=False)
+        click.echo(f"wrote {output}")
 
 
 @main.command()

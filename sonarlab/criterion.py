@@ -1,0 +1,950 @@
+"""The tracking criterion of Barat & Rendas: symbol histograms, divergences, eps per scan.
+
+For scan ``k`` the pings at positive angles (starboard, ``angle_rad > 0``) and at negative angles
+(port) give two empirical symbol distributions ``v+`` and ``v-`` (eq. 2), and the error signal is
+(eq. 6)::
+
+    eps_k = D(v+ || p1) - D(v- || p1),    D(v || p) = sum_j v_j ln(v_j / p_j),  0 ln 0 = 0,
+
+with ``p1`` the symbol distribution of sea-bottom returns, learned beforehand (:class:`BottomModel`).
+``eps > 0`` means the pipe is to the right of the sonar axis: the half-scan holding more pipe
+returns is farther from the bottom distribution, because ``D(w p1 + (1 - w) p2 || p1)`` decreases
+strictly with the bottom share ``w`` (Section III.C).
+
+Half-scans. A ping belongs to the positive half when ``angle_rad > axis_margin_rad`` and to the
+negative half when ``angle_rad < -axis_margin_rad`` (``CriterionOptions.axis_margin_rad``, default 0:
+pings exactly on the axis belong to neither). A half with fewer than ``min_pings`` pings (default
+3) gives no divergence: ``eps`` is NaN and :attr:`ScanResult.status` says why, never a made-up
+number.
+
+Status vocabulary (:data:`Status`):
+
+=================  =========================================================================
+``ok``             eps computed on a complete scan
+``incomplete``     eps computed, but the scan is not a whole sweep (``Scan.complete`` False):
+                   its halves may cover the sector unevenly
+``few_pings_pos``  NaN: the positive half has fewer than ``min_pings`` pings
+``few_pings_neg``  NaN: the negative half has fewer than ``min_pings`` pings
+``few_pings_both`` NaN: both halves have fewer than ``min_pings`` pings
+=================  =========================================================================
+
+``eps`` is finite exactly when the status is ``ok`` or ``incomplete``.
+
+Divergences (:data:`Divergence`), all over distributions ``v`` (a half-scan) and ``p`` (``p1``):
+
+- ``kl``: ``sum v ln(v/p)`` (the paper's);
+- ``symmetric_kl``: ``D(v||p) + D(p||v)`` (Jeffreys). It is infinite when ``v`` has an empty symbol,
+  so with it the half-scan histograms get a pseudo-count (see ``CriterionOptions.pseudo_count``);
+- ``js``: Jensen-Shannon, ``D(v||m)/2 + D(p||m)/2`` with ``m = (v + p)/2``, in ``[0, ln 2]``;
+- ``hellinger``: ``sqrt(sum (sqrt v - sqrt p)^2 / 2)``, in ``[0, 1]``;
+- ``chi2``: Pearson's ``sum (v - p)^2 / p``.
+
+All are >= 0, zero exactly when ``v = p``, and convex in ``v``, hence (like KL) decrease along the
+mixture line towards ``p1``; ``js`` and ``hellinger`` are symmetric.
+
+Bootstrap. With ``bootstrap = B > 0`` each half's symbol counts are resampled ``B`` times
+(multinomial with the observed frequencies: the pings of the half drawn with replacement), and
+``eps_low``/``eps_high`` are the ``(1 - level)/2`` and ``(1 + level)/2`` quantiles of the
+replicated eps (a percentile interval, default level 0.9). When it holds 0, the sign of eps is
+not to be trusted. Scan ``k`` draws from ``numpy.random.default_rng([seed, k])``, so its interval
+does not depend on which other scans are evaluated.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass, field, fields, replace
+from pathlib import Path
+from typing import Any, Final, Literal, get_args
+
+import numpy as np
+import numpy.typing as npt
+
+from sonarlab._version import __version__
+from sonarlab.angles import wrap
+from sonarlab.errors import ConfigError, ModelError
+from sonarlab.features import FeatureSpec, compute_features
+from sonarlab.io.base import Log
+from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, Quantizer, QuantizerKind, make_quantizer
+from sonarlab.scans import assemble_scans
+from sonarlab.types import PingBatch, Scan
+
+__all__ = [
+    "DIVERGENCES",
+    "MODEL_FORMAT",
+    "MODEL_FORMAT_VERSION",
+    "STATUSES",
+    "BottomModel",
+    "CriterionOptions",
+    "Divergence",
+    "Provenance",
+    "ScanRef",
+    "ScanResult",
+    "Status",
+    "divergence",
+    "empirical_distribution",
+    "kl_divergence",
+]
+
+Divergence = Literal["kl", "symmetric_kl", "js", "hellinger", "chi2"]
+"""Divergences of a half-scan distribution from ``p1`` (see the module docstring)."""
+Status = Literal["ok", "incomplete", "few_pings_pos", "few_pings_neg", "few_pings_both"]
+"""Outcome of one scan's evaluation (see the module docstring)."""
+DIVERGENCES: Final[tuple[Divergence, ...]] = get_args(Divergence)
+STATUSES: Final[tuple[Status, ...]] = get_args(Status)
+
+MODEL_FORMAT: Final = "sonarlab.bottom-model"
+MODEL_FORMAT_VERSION: Final = 1
+"""Version of the model file layout this sonarlab writes; it reads versions 1 .. this."""
+DEFAULT_ALPHA: Final = 0.5
+DEFAULT_LABEL_MARGIN_RAD: Final = math.radians(10.0)
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
+BoolArray = npt.NDArray[np.bool_]
+ExcludeRule = Callable[[Scan], npt.ArrayLike]
+"""``exclude(scan)`` gives a boolean mask over the scan's pings: True leaves the ping out."""
+
+_REFIT_HINT: Final = "re-create it with BottomModel.fit(...).save(path)"
+_SUM_TOLERANCE: Final = 1e-9
+
+
+# -- divergences ------------------------------------------------------------------------------
+
+
+def _xlogy_ratio(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``a ln(a/b)`` elementwise with ``0 ln(0/b) = 0`` (and ``+inf`` where a > 0 = b)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        term = a * np.log(a / b)
+    return np.where(a > 0, term, 0.0)
+
+
+def kl_divergence(v: npt.ArrayLike, p: npt.ArrayLike) -> FloatArray:
+    """Kullback-Leibler divergence ``D(v||p) = sum_j v_j ln(v_j / p_j)`` over the last axis.
+
+    Barat & Rendas eq. 5-6; ``0 ln 0 = 0``. ``v`` and ``p`` broadcast against each other.
+
+    Args:
+        v: Distribution(s) over ``L`` symbols (last axis), e.g. a half-scan histogram.
+        p: Distribution(s) over the same symbols, > 0 wherever ``v`` is (else the result is inf).
+
+    Returns:
+        The divergence(s) in nats, shape of the broadcast without the last axis.
+    """
+    vv = np.asarray(v, dtype=np.float64)
+    pp = np.asarray(p, dtype=np.float64)
+    return np.asarray(
+        _xlogy_ratio(vv, np.broadcast_to(pp, np.broadcast_shapes(vv.shape, pp.shape))).sum(axis=-1)
+    )
+
+
+def divergence(v: npt.ArrayLike, p: npt.ArrayLike, kind: Divergence = "kl") -> FloatArray:
+    """A divergence of ``v`` from ``p`` over the last axis (definitions in the module docstring).
+
+    Args:
+        v: Distribution(s) over ``L`` symbols (last axis).
+        p: Distribution(s) over the same symbols; ``kl`` and ``chi2`` need ``p > 0`` where ``v > 0``,
+            ``symmetric_kl`` needs both positive everywhere (else inf).
+        kind: Which divergence.
+
+    Returns:
+        The divergence(s), shape of the broadcast without the last axis.
+
+    Raises:
+        ConfigError: ``kind`` is unknown.
+    """
+    vv = np.asarray(v, dtype=np.float64)
+    pp = np.asarray(p, dtype=np.float64)
+    shape = np.broadcast_shapes(vv.shape, pp.shape)
+    vv, pp = np.broadcast_to(vv, shape), np.broadcast_to(pp, shape)
+    if kind == "kl":
+        out = _xlogy_ratio(vv, pp).sum(axis=-1)
+    elif kind == "symmetric_kl":
+        out = _xlogy_ratio(vv, pp).sum(axis=-1) + _xlogy_ratio(pp, vv).sum(axis=-1)
+    elif kind == "js":
+        m = 0.5 * (vv + pp)
+        out = 0.5 * _xlogy_ratio(vv, m).sum(axis=-1) + 0.5 * _xlogy_ratio(pp, m).sum(axis=-1)
+    elif kind == "hellinger":
+        out = np.sqrt(np.maximum(0.5 * ((np.sqrt(vv) - np.sqrt(pp)) ** 2).sum(axis=-1), 0.0))
+    elif kind == "chi2":
+        with np.errstate(divide="ignore", invalid="ignore"):
+            terms = (vv - pp) ** 2 / pp
+        out = np.where(vv == pp, 0.0, terms).sum(axis=-1)
+    else:
+        raise ConfigError(f"unknown divergence {kind!r}", hint=f"choose from {', '.join(DIVERGENCES)}")
+    return np.asarray(out, dtype=np.float64)
+
+
+def empirical_distribution(symbols: npt.ArrayLike, n_symbols: int) -> FloatArray:
+    """The empirical distribution of a sequence of symbols (Barat & Rendas eq. 2).
+
+    ``v(a_j) = (1/n) sum_i 1[x_i = a_j]``; all NaN for an empty sequence (no distribution).
+
+    Args:
+        symbols: Integer symbols in ``[0, n_symbols)``.
+        n_symbols: ``L``.
+    """
+    s = np.asarray(symbols, dtype=np.int64).ravel()
+    if s.size == 0:
+        return np.full(n_symbols, np.nan)
+    return np.bincount(s, minlength=n_symbols).astype(np.float64) / s.size
+
+
+# -- options and results ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class CriterionOptions:
+    """How scans are evaluated; saved with the model (the defaults are the paper's criterion).
+
+    Attributes:
+        divergence: Which divergence ``D`` to use in eq. 6 (the paper's is ``kl``).
+        min_pings: Fewest pings a half-scan needs for a divergence (>= 1); fewer gives NaN.
+        axis_margin_rad: Pings with ``|angle_rad| <= axis_margin_rad`` belong to neither half
+            (>= 0, radians); at 0 only pings exactly on the axis are left out.
+        pseudo_count: Added to every symbol count of a half-scan before normalizing,
+            ``v = (c + b) / (n + L b)`` (>= 0). None: 0 (the paper's raw histogram), except 0.5
+            for ``symmetric_kl``, which is infinite for a histogram with an empty symbol.
+        bootstrap: Number of bootstrap replicates for the eps interval (0: none).
+        seed: Seed of the bootstrap (per scan: ``default_rng([seed, scan.index])``).
+        level: Coverage of the bootstrap interval, in (0, 1).
+        adapt_rate: Exponential forgetting rate ``lambda`` of p1 in
+            :meth:`BottomModel.evaluate_scans`, in [0, 1); 0 (default) means no adaptation.
+    """
+
+    divergence: Divergence = "kl"
+    min_pings: int = 3
+    axis_margin_rad: float = 0.0
+    pseudo_count: float | None = None
+    bootstrap: int = 0
+    seed: int = 0
+    level: float = 0.9
+    adapt_rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.divergence not in DIVERGENCES:
+            choices = ", ".join(DIVERGENCES)
+            raise ConfigError(
+                f"CriterionOptions.divergence must be one of {choices}, got {self.divergence!r}"
+            )
+        _int_at_least(self.min_pings, 1, "min_pings")
+        if not (math.isfinite(self.axis_margin_rad) and self.axis_margin_rad >= 0):
+            raise ConfigError(
+                f"CriterionOptions.axis_margin_rad must be >= 0 rad, got {self.axis_margin_rad!r}"
+            )
+        if self.pseudo_count is not None and not (
+            math.isfinite(self.pseudo_count) and self.pseudo_count >= 0
+        ):
+            raise ConfigError(
+                f"CriterionOptions.pseudo_count must be >= 0 or None, got {self.pseudo_count!r}"
+            )
+        _int_at_least(self.bootstrap, 0, "bootstrap")
+        _int_at_least(self.seed, 0, "seed")
+        if not 0.0 < self.level < 1.0:
+            raise ConfigError(f"CriterionOptions.level must lie in (0, 1), got {self.level!r}")
+        if not 0.0 <= self.adapt_rate < 1.0:
+            raise ConfigError(
+                f"CriterionOptions.adapt_rate must lie in [0, 1), got {self.adapt_rate!r}",
+                hint="0 turns adaptation off; small values such as 0.02 follow slow changes",
+            )
+
+    @property
+    def effective_pseudo_count(self) -> float:
+        """The pseudo-count actually added to the half-scan counts."""
+        if self.pseudo_count is not None:
+            return self.pseudo_count
+        return 0.5 if self.divergence == "symmetric_kl" else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The options as a JSON-safe dict."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @staticmethod
+    def from_dict(data: Mapping[str, Any]) -> CriterionOptions:
+        """Options from :meth:`to_dict`'s output.
+
+        Raises:
+            ConfigError: a key is unknown or a value is out of range.
+        """
+        known = {f.name for f in fields(CriterionOptions)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"unknown criterion option(s) {', '.join(map(repr, unknown))}")
+        return CriterionOptions(**dict(data))
+
+
+def _int_at_least(value: object, least: int, name: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < least:
+        raise ConfigError(f"CriterionOptions.{name} must be an integer >= {least}, got {value!r}")
+
+
+_REASONS: Final[dict[Status, str]] = {
+    "ok": "eps computed on a complete scan",
+    "incomplete": "eps computed, but the scan is not a whole sweep",
+    "few_pings_pos": "the positive (starboard) half has too few pings for a histogram",
+    "few_pings_neg": "the negative (port) half has too few pings for a histogram",
+    "few_pings_both": "both halves have too few pings for a histogram",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class ScanResult:
+    """The criterion for one scan.
+
+    Attributes:
+        scan_index: ``Scan.index``.
+        t_start_ns: Time of the scan's first ping (ns since the Unix epoch).
+        t_end_ns: Time of its last ping.
+        n_pings: Pings in the scan (including those on the axis).
+        n_pos: Pings in the positive (starboard) half.
+        n_neg: Pings in the negative (port) half.
+        d_pos: ``D(v+ || p1)`` (NaN when the half has too few pings).
+        d_neg: ``D(v- || p1)`` (likewise).
+        eps: ``d_pos - d_neg`` (eq. 6); > 0 means the pipe is to starboard. NaN unless ``status``
+            is ``ok`` or ``incomplete``.
+        status: See :data:`Status`.
+        complete: ``Scan.complete``.
+        eps_low: Lower bootstrap bound of eps (NaN without bootstrap or without eps).
+        eps_high: Upper bootstrap bound.
+    """
+
+    scan_index: int
+    t_start_ns: int
+    t_end_ns: int
+    n_pings: int
+    n_pos: int
+    n_neg: int
+    d_pos: float
+    d_neg: float
+    eps: float
+    status: Status
+    complete: bool
+    eps_low: float = math.nan
+    eps_high: float = math.nan
+
+    @property
+    def reason(self) -> str:
+        """The status in words."""
+        return _REASONS[self.status]
+
+    @property
+    def side(self) -> Literal[-1, 0, 1] | None:
+        """The pipe side eps indicates: +1 starboard, -1 port, 0 on the axis; None without eps."""
+        if math.isnan(self.eps):
+            return None
+        return 1 if self.eps > 0 else (-1 if self.eps < 0 else 0)
+
+    @property
+    def sign_trusted(self) -> bool | None:
+        """Whether the bootstrap interval excludes 0; None without a bootstrap interval."""
+        if math.isnan(self.eps_low) or math.isnan(self.eps_high):
+            return None
+        return bool(self.eps_low > 0 or self.eps_high < 0)
+
+
+@dataclass(frozen=True, slots=True)
+class ScanRef:
+    """A scan used to fit a model.
+
+    Attributes:
+        index: ``Scan.index``.
+        t_start_ns: ``Scan.t_start_ns`` (the scan's own span, also when pings were excluded).
+        t_end_ns: ``Scan.t_end_ns``.
+        n_pings: Training pings it gave (fewer than its pings when some were excluded).
+    """
+
+    index: int
+    t_start_ns: int
+    t_end_ns: int
+    n_pings: int
+
+
+@dataclass(frozen=True, slots=True)
+class Provenance:
+    """Where a bottom model comes from.
+
+    Attributes:
+        source_sha256: SHA-256 of the log it was fitted from (None when fitted from scans).
+        source_path: That log's path as opened (information only: logs are known by hash).
+        scans: The scans that contributed pings.
+        n_pings: Training pings.
+        exclusion: How pings were left out: ``none``, ``callable``, or the labels used.
+        n_adaptations: Adaptive updates of p1 applied since fitting.
+        fitted_with: sonarlab version that fitted the model.
+    """
+
+    source_sha256: str | None
+    source_path: str | None
+    scans: tuple[ScanRef, ...]
+    n_pings: int
+    exclusion: str = "none"
+    n_adaptations: int = 0
+    fitted_with: str = __version__
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe dict."""
+        return {
+            "source_sha256": self.source_sha256,
+            "source_path": self.source_path,
+            "scans": [[s.index, s.t_start_ns, s.t_end_ns, s.n_pings] for s in self.scans],
+            "scan_columns": ["index", "t_start_ns", "t_end_ns", "n_pings"],
+            "n_pings": self.n_pings,
+            "exclusion": self.exclusion,
+            "n_adaptations": self.n_adaptations,
+            "fitted_with": self.fitted_with,
+        }
+
+
+# -- the model --------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class BottomModel:
+    """The learned sea-bottom symbol distribution ``p1`` with the features and quantizer behind it.
+
+    Fit with :meth:`fit` (seabed-only scans) or :meth:`fit_from_labelled` (scans with a marked pipe
+    angle), evaluate with :meth:`evaluate_scan` / :meth:`evaluate_scans`, keep with :meth:`save`
+    and :meth:`load`.
+
+    Attributes:
+        features: Feature settings, with the blanking fixed at fitting.
+        quantizer: The fitted quantizer (do not refit it: the model would no longer match p1).
+        p1: float64[L], the smoothed bottom distribution, > 0 everywhere, summing to 1.
+        counts: int64[L], symbol counts of the training pings.
+        alpha: Additive (Dirichlet) smoothing: ``p1 = (counts + alpha) / (N + L alpha)``.
+        options: Default evaluation options.
+        provenance: Where the model comes from.
+    """
+
+    features: FeatureSpec
+    quantizer: Quantizer
+    p1: FloatArray
+    counts: IntArray
+    alpha: float
+    options: CriterionOptions = field(default_factory=CriterionOptions)
+    provenance: Provenance = field(default_factory=lambda: Provenance(None, None, (), 0))
+
+    def __post_init__(self) -> None:
+        p1 = np.array(self.p1, dtype=np.float64)
+        counts = np.array(self.counts, dtype=np.int64)
+        p1.setflags(write=False)
+        counts.setflags(write=False)
+        object.__setattr__(self, "p1", p1)
+        object.__setattr__(self, "counts", counts)
+        problem = _distribution_problem(p1, self.quantizer.n_symbols, "p1")
+        if problem is None and counts.shape != p1.shape:
+            problem = f"counts has {counts.size} values for {p1.size} symbols"
+        if problem is None and not self.quantizer.fitted:
+            problem = "the quantizer is not fitted"
+        if problem is None and self.quantizer.n_features != len(self.features.names):
+            problem = (
+                f"the quantizer was fitted on {self.quantizer.n_features} features, "
+                f"the feature spec names {len(self.features.names)}"
+            )
+        if problem is None and not self.features.resolved:
+            problem = "the feature spec's blanking is not fixed"
+        if problem is not None:
+            raise ModelError(f"inconsistent bottom model: {problem}")
+
+    @property
+    def n_symbols(self) -> int:
+        """``L``, the size of the symbol alphabet."""
+        return self.quantizer.n_symbols
+
+    # -- fitting ------------------------------------------------------------------------------
+
+    @classmethod
+    def fit(
+        cls,
+        scans: Iterable[Scan] | Log,
+        *,
+        features: FeatureSpec | None = None,
+        quantizer: Quantizer | QuantizerKind = DEFAULT_KIND,
+        n_symbols: int = DEFAULT_SYMBOLS,
+        seed: int = 0,
+        alpha: float = DEFAULT_ALPHA,
+        exclude: ExcludeRule | None = None,
+        options: CriterionOptions | None = None,
+        half_angle_rad: float | None = None,
+    ) -> BottomModel:
+        """Learn ``p1`` from scans that show only seabed (the paper's "learned beforehand").
+
+        The features of the training pings are computed (the blanking, if open, is estimated
+        from them and fixed in the model), the quantizer is fitted on them, and
+        ``p1 = (counts + alpha) / (N + L alpha)`` from the symbol counts: additive (Dirichlet)
+        smoothing, so that every symbol has ``p1 > 0`` and D stays finite. The default
+        ``alpha = 0.5`` is the Krichevsky-Trofimov (Jeffreys prior) estimator.
+
+        Args:
+            scans: Scans holding only seabed, or a :class:`~sonarlab.io.base.Log` (its scans are
+                assembled with ``assemble_scans(log.pings(), half_angle_rad)`` and its SHA-256
+                recorded). Consumed once.
+            features: Feature settings; None: ``FeatureSpec()``, the measured defaults.
+            quantizer: A quantizer to fit (a copy is fitted; the argument is left as it is) or
+                a kind for :func:`~sonarlab.quantize.make_quantizer` with ``n_symbols`` and ``seed``.
+            n_symbols: ``L`` when ``quantizer`` is a kind.
+            seed: Seed of the quantizer when ``quantizer`` is a kind.
+            alpha: Additive smoothing of p1 (> 0).
+            exclude: ``exclude(scan)``: boolean mask of pings to leave out (True = leave out),
+                e.g. pings near a pipe; None keeps every ping.
+            options: Evaluation options saved with the model; None: ``CriterionOptions()``.
+            half_angle_rad: Sector half-width for assembling a Log's scans (see
+                :func:`~sonarlab.scans.assemble_scans`).
+
+        Returns:
+            The fitted model.
+
+        Raises:
+            ConfigError: an option is out of range, or ``exclude`` returns a mask of the wrong shape.
+            ModelError: no training pings are left.
+        """
+        return cls._fit(
+            scans,
+            features=features,
+            quantizer=quantizer,
+            n_symbols=n_symbols,
+            seed=seed,
+            alpha=alpha,
+            exclude=exclude,
+            exclusion="none" if exclude is None else "callable",
+            options=options,
+            half_angle_rad=half_angle_rad,
+        )
+
+    @classmethod
+    def fit_from_labelled(
+        cls,
+        scans: Iterable[Scan] | Log,
+        pipe_angle_rad: Mapping[int, float | None],
+        *,
+        margin_rad: float = DEFAULT_LABEL_MARGIN_RAD,
+        features: FeatureSpec | None = None,
+        quantizer: Quantizer | QuantizerKind = DEFAULT_KIND,
+        n_symbols: int = DEFAULT_SYMBOLS,
+        seed: int = 0,
+        alpha: float = DEFAULT_ALPHA,
+        options: CriterionOptions | None = None,
+        half_angle_rad: float | None = None,
+    ) -> BottomModel:
+        """Learn ``p1`` from scans with a marked pipe, using only pings far from the pipe.
+
+        A scan whose index maps to an angle keeps the pings with
+        ``|wrap(angle_rad - pipe_angle)| > margin_rad``; one that maps to None (marked as holding
+        no pipe) keeps all its pings; unlabelled scans are left out.
+
+        Args:
+            scans: As for :meth:`fit`.
+            pipe_angle_rad: Scan index -> angle of the pipe's centre in radians (scan convention),
+                or None for "no pipe in this scan".
+            margin_rad: Half-width of the angular band left out around the pipe (> 0, radians;
+                default 10 degrees: a 0.2 m pipe at 2 m subtends about 6 degrees).
+            features: As for :meth:`fit`.
+            quantizer: As for :meth:`fit`.
+            n_symbols: As for :meth:`fit`.
+            seed: As for :meth:`fit`.
+            alpha: As for :meth:`fit`.
+            options: As for :meth:`fit`.
+            half_angle_rad: As for :meth:`fit`.
+
+        Raises:
+            ConfigError: ``margin_rad`` is not > 0, or a label is not a finite angle.
+            ModelError: no training pings are left.
+        """
+        if not (math.isfinite(margin_rad) and margin_rad > 0):
+            raise ConfigError(f"margin_rad must be a positive angle in radians, got {margin_rad!r}")
+        labels = dict(pipe_angle_rad)
+        for index, angle in labels.items():
+            if angle is not None and not math.isfinite(angle):
+                raise ConfigError(f"pipe angle of scan {index} is {angle!r}, not a finite angle in radians")
+
+        def exclude(scan: Scan) -> BoolArray:
+            if scan.index not in labels:
+                return np.ones(scan.n_pings, bool)
+            angle = labels[scan.index]
+            if angle is None:
+                return np.zeros(scan.n_pings, bool)
+            return np.asarray(np.abs(wrap(scan.pings.angle_rad - angle)) <= margin_rad)
+
+        return cls._fit(
+            scans,
+            features=features,
+            quantizer=quantizer,
+            n_symbols=n_symbols,
+            seed=seed,
+            alpha=alpha,
+            exclude=exclude,
+            exclusion=f"labels: {len(labels)} labelled scans, margin_rad={margin_rad!r}",
+            options=options,
+            half_angle_rad=half_angle_rad,
+        )
+
+    @classmethod
+    def _fit(
+        cls,
+        scans: Iterable[Scan] | Log,
+        *,
+        features: FeatureSpec | None,
+        quantizer: Quantizer | QuantizerKind,
+        n_symbols: int,
+        seed: int,
+        alpha: float,
+        exclude: ExcludeRule | None,
+        exclusion: str,
+        options: CriterionOptions | None,
+        half_angle_rad: float | None,
+    ) -> BottomModel:
+        if not (math.isfinite(alpha) and alpha > 0):
+            raise ConfigError(
+                f"alpha must be > 0, got {alpha!r}",
+                hint="alpha keeps p1 > 0 for unseen symbols; 0.5 is usual",
+            )
+        q = make_quantizer(quantizer, n_symbols, seed=seed) if isinstance(quantizer, str) else quantizer
+        q = Quantizer.from_dict(q.to_dict())  # a private copy: the caller's object stays as it was
+        spec = FeatureSpec() if features is None else features
+        options = CriterionOptions() if options is None else options
+        sha256 = path = None
+        if isinstance(scans, Log):
+            sha256, path = scans.info().sha256, str(scans.path)
+            scans = assemble_scans(scans.pings(), half_angle_rad)
+        kept: list[PingBatch] = []
+        refs: list[ScanRef] = []
+        for scan in scans:
+            pings = scan.pings
+            if exclude is not None:
+                mask = np.asarray(exclude(scan), dtype=bool)
+                if mask.shape != (scan.n_pings,):
+                    raise ConfigError(
+                        f"exclude(scan) returned a mask of shape {mask.shape} for scan {scan.index} "
+                        f"of {scan.n_pings} pings",
+                        hint="return one boolean per ping, True to leave the ping out",
+                    )
+                if mask.any():
+                    pings = pings.take(~mask)
+            if len(pings):
+                kept.append(pings)
+                refs.append(ScanRef(scan.index, scan.t_start_ns, scan.t_end_ns, len(pings)))
+        if not kept:
+            raise ModelError(
+                "no training pings: the scans are empty or every ping was excluded",
+                hint="fit on scans of seabed near the pipe, or widen what exclude keeps",
+            )
+        spec = spec.resolve(kept)
+        x = np.concatenate([compute_features(b, spec) for b in kept])
+        symbols = q.fit_transform(x)
+        counts = np.bincount(symbols, minlength=q.n_symbols).astype(np.int64)
+        n = int(counts.sum())
+        p1 = np.asarray((counts + alpha) / (n + q.n_symbols * alpha), dtype=np.float64)
+        provenance = Provenance(sha256, path, tuple(refs), n, exclusion)
+        return cls(spec, q, p1, counts, float(alpha), options, provenance)
+
+    # -- evaluation ---------------------------------------------------------------------------
+
+    def symbols(self, pings: PingBatch) -> IntArray:
+        """Symbols of pings: the quantized features, int64 in ``[0, L)``."""
+        if not len(pings):
+            return np.zeros(0, np.int64)
+        return self.quantizer.transform(compute_features(pings, self.features))
+
+    def counts_of(self, scan: Scan, options: CriterionOptions | None = None) -> tuple[IntArray, IntArray]:
+        """Symbol counts of the scan's positive and negative halves, int64[L] each."""
+        opts = self.options if options is None else options
+        return self._counts(scan.pings, self.symbols(scan.pings), opts)
+
+    def histograms(
+        self, scan: Scan, options: CriterionOptions | None = None
+    ) -> tuple[FloatArray, FloatArray]:
+        """Empirical symbol distributions ``(v+, v-)`` of the scan's halves (eq. 2), for plots.
+
+        The raw histograms, without pseudo-count; a half without pings gives all NaN.
+        """
+        c_pos, c_neg = self.counts_of(scan, options)
+        return _normalize(c_pos), _normalize(c_neg)
+
+    def _counts(
+        self, pings: PingBatch, symbols: IntArray, opts: CriterionOptions
+    ) -> tuple[IntArray, IntArray]:
+        a = pings.angle_rad
+        m = opts.axis_margin_rad
+        n = self.n_symbols
+        c_pos = np.bincount(symbols[a > m], minlength=n).astype(np.int64)
+        c_neg = np.bincount(symbols[a < -m], minlength=n).astype(np.int64)
+        return c_pos, c_neg
+
+    def evaluate_scan(self, scan: Scan, options: CriterionOptions | None = None) -> ScanResult:
+        """The criterion eps (eq. 6) for one scan, vectorized over its pings.
+
+        Args:
+            scan: The scan; any completeness (an incomplete one is evaluated and flagged).
+            options: Evaluation options; None: the model's ``options``.
+
+        Returns:
+            A :class:`ScanResult`; NaN eps with a ``few_pings_*`` status when a half is too small.
+        """
+        opts = self.options if options is None else options
+        return self._evaluate(scan, opts)[0]
+
+    def evaluate_scans(
+        self, scans: Iterable[Scan], options: CriterionOptions | None = None
+    ) -> Iterator[ScanResult]:
+        """Evaluate scans in order, adapting p1 between them when ``options.adapt_rate > 0``.
+
+        The adaptation rule (exponential forgetting): after each scan with both divergences, the
+        half-scan with the smaller divergence (the one judged to hold more seabed; on a tie, both
+        halves pooled) gives its histogram ``v``, and ``p1 <- (1 - lambda) p1 + lambda v``, which
+        keeps ``p1 > 0``. The half with less pipe still holds some pipe returns, so p1 slowly takes
+        them in: use a small ``lambda`` (e.g. 0.01-0.05) to follow slow seabed changes only.
+        With ``adapt_rate = 0`` (default) this equals ``map(evaluate_scan, scans)``.
+
+        Args:
+            scans: Scans in time order; consumed lazily.
+            options: Evaluation options; None: the model's ``options``.
+        """
+        opts = self.options if options is None else options
+        model = self
+        for scan in scans:
+            result, c_pos, c_neg = model._evaluate(scan, opts)
+            yield result
+            if opts.adapt_rate > 0 and math.isfinite(result.d_pos) and math.isfinite(result.d_neg):
+                if result.d_pos < result.d_neg:
+                    chosen = c_pos
+                elif result.d_neg < result.d_pos:
+                    chosen = c_neg
+                else:
+                    chosen = c_pos + c_neg
+                model = model.adapted(chosen / chosen.sum(), opts.adapt_rate)
+
+    def adapted(self, distribution: npt.ArrayLike, rate: float) -> BottomModel:
+        """A copy with ``p1 <- (1 - rate) p1 + rate * distribution`` (exponential forgetting).
+
+        Args:
+            distribution: A distribution over the ``L`` symbols (>= 0, summing to 1).
+            rate: ``lambda`` in (0, 1).
+
+        Raises:
+            ConfigError: ``rate`` is out of range or ``distribution`` is not a distribution.
+        """
+        if not 0.0 < rate < 1.0:
+            raise ConfigError(f"adaptation rate must lie in (0, 1), got {rate!r}")
+        v = np.asarray(distribution, dtype=np.float64)
+        if (
+            v.shape != (self.n_symbols,)
+            or not np.isfinite(v).all()
+            or (v < 0).any()
+            or abs(v.sum() - 1) > 1e-9
+        ):
+            raise ConfigError(f"adapted() needs a distribution over {self.n_symbols} symbols, got {v!r}")
+        p1 = (1.0 - rate) * self.p1 + rate * v
+        provenance = replace(self.provenance, n_adaptations=self.provenance.n_adaptations + 1)
+        return replace(self, p1=p1 / p1.sum(), provenance=provenance)
+
+    def _evaluate(self, scan: Scan, opts: CriterionOptions) -> tuple[ScanResult, IntArray, IntArray]:
+        c_pos, c_neg = self._counts(scan.pings, self.symbols(scan.pings), opts)
+        n_pos, n_neg = int(c_pos.sum()), int(c_neg.sum())
+        few_pos, few_neg = n_pos < opts.min_pings, n_neg < opts.min_pings
+        beta = opts.effective_pseudo_count
+        d_pos = math.nan if few_pos else float(self._divergence(c_pos, opts.divergence, beta))
+        d_neg = math.nan if few_neg else float(self._divergence(c_neg, opts.divergence, beta))
+        status: Status
+        if few_pos and few_neg:
+            status = "few_pings_both"
+        elif few_pos:
+            status = "few_pings_pos"
+        elif few_neg:
+            status = "few_pings_neg"
+        else:
+            status = "ok" if scan.complete else "incomplete"
+        eps = d_pos - d_neg
+        low = high = math.nan
+        if opts.bootstrap > 0 and not (few_pos or few_neg):
+            rng = np.random.default_rng([opts.seed, scan.index])
+            star_pos = rng.multinomial(n_pos, c_pos / n_pos, size=opts.bootstrap)
+            star_neg = rng.multinomial(n_neg, c_neg / n_neg, size=opts.bootstrap)
+            reps = self._divergence(star_pos, opts.divergence, beta) - self._divergence(
+                star_neg, opts.divergence, beta
+            )
+            low, high = (float(v) for v in np.quantile(reps, [(1 - opts.level) / 2, (1 + opts.level) / 2]))
+        result = ScanResult(
+            scan_index=scan.index,
+            t_start_ns=scan.t_start_ns,
+            t_end_ns=scan.t_end_ns,
+            n_pings=scan.n_pings,
+            n_pos=n_pos,
+            n_neg=n_neg,
+            d_pos=d_pos,
+            d_neg=d_neg,
+            eps=eps,
+            status=status,
+            complete=scan.complete,
+            eps_low=low,
+            eps_high=high,
+        )
+        return result, c_pos, c_neg
+
+    def _divergence(self, counts: npt.NDArray[np.int64], kind: Divergence, beta: float) -> FloatArray:
+        """Divergence from p1 of the histogram(s) of ``counts`` (last axis), with pseudo-count."""
+        c = counts.astype(np.float64) + beta
+        v = c / c.sum(axis=-1, keepdims=True)
+        return divergence(v, self.p1, kind)
+
+    # -- persistence --------------------------------------------------------------------------
+
+    def to_dict(self) -> dict[str, Any]:
+        """The model as a JSON-safe dict (the content of a model file)."""
+        return {
+            "format": MODEL_FORMAT,
+            "format_version": MODEL_FORMAT_VERSION,
+            "sonarlab_version": __version__,
+            "n_symbols": self.n_symbols,
+            "alpha": self.alpha,
+            "p1": self.p1.tolist(),
+            "counts": self.counts.tolist(),
+            "features": self.features.to_dict(),
+            "quantizer": self.quantizer.to_dict(),
+            "options": self.options.to_dict(),
+            "provenance": self.provenance.to_dict(),
+        }
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write the model as JSON (atomically: a temporary file renamed over ``path``)."""
+        target = Path(path)
+        text = json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as f:
+                f.write(text)
+            Path(tmp).replace(target)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str]) -> BottomModel:
+        """Read a model written by :meth:`save`.
+
+        Raises:
+            FileNotFoundError: there is no such file.
+            ModelError: the file is not JSON, is not a bottom model, comes from a newer format
+                version, lacks a key, or holds wrong shapes or a p1 that is not a distribution;
+                the message names the file and the fix.
+        """
+        target = Path(path)
+        raw = target.read_bytes()
+        try:
+            data = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ModelError(f"not a JSON bottom model ({err})", path=target, hint=_REFIT_HINT) from err
+        return cls.from_dict(data, path=target)
+
+    @classmethod
+    def from_dict(cls, data: object, *, path: str | os.PathLike[str] | None = None) -> BottomModel:
+        """Rebuild a model from :meth:`to_dict`'s output (``path`` only names it in errors).
+
+        Raises:
+            ModelError: as for :meth:`load`.
+        """
+
+        def fail(message: str, hint: str = _REFIT_HINT) -> ModelError:
+            return ModelError(message, path=path, hint=hint)
+
+        if not isinstance(data, dict) or data.get("format") != MODEL_FORMAT:
+            raise fail(f'not a sonarlab bottom model (no "format": {MODEL_FORMAT!r} at the top)')
+        version = data.get("format_version")
+        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+            raise fail(f"bad format_version {version!r} (expected an integer >= 1)")
+        if version > MODEL_FORMAT_VERSION:
+            raise fail(
+                f"model format version {version} is newer than this sonarlab {__version__} reads "
+                f"(up to {MODEL_FORMAT_VERSION}); it was written by sonarlab "
+                f"{data.get('sonarlab_version')!r}",
+                hint="upgrade sonarlab (pip install -U sonarlab) to read it",
+            )
+        required = ("n_symbols", "alpha", "p1", "counts", "features", "quantizer", "options", "provenance")
+        for key in required:
+            if key not in data:
+                raise fail(f"the model lacks key {key!r}; the file is damaged")
+        try:
+            features = FeatureSpec.from_dict(_mapping(data["features"], "features"))
+            quantizer = Quantizer.from_dict(_mapping(data["quantizer"], "quantizer"))
+            options = CriterionOptions.from_dict(_mapping(data["options"], "options"))
+            provenance = _provenance(_mapping(data["provenance"], "provenance"))
+        except (ConfigError, ModelError) as err:
+            raise fail(f"damaged model: {err.message}") from err
+        except (TypeError, ValueError, KeyError) as err:
+            raise fail(f"damaged model: {err}") from err
+        if not quantizer.fitted:
+            raise fail("the model's quantizer has no fitted state")
+        if not features.resolved:
+            raise fail("the model's feature settings have no fixed blanking")
+        n = quantizer.n_symbols
+        if data["n_symbols"] != n:
+            raise fail(f"n_symbols is {data['n_symbols']!r} but the quantizer has {n} symbols")
+        try:
+            p1 = np.asarray(data["p1"], dtype=np.float64)
+            counts_raw = np.asarray(data["counts"], dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise fail(f"p1 or counts is not a list of numbers ({err})") from err
+        problem = _distribution_problem(p1, n, "p1")
+        if problem is not None:
+            raise fail(problem)
+        if counts_raw.shape != (n,) or not np.isfinite(counts_raw).all():
+            raise fail(f"counts has shape {counts_raw.shape}, expected {n} finite values")
+        if (counts_raw < 0).any() or (counts_raw != np.round(counts_raw)).any():
+            raise fail("counts holds a value that is not a count (a negative or fractional number)")
+        alpha = data["alpha"]
+        if (
+            isinstance(alpha, bool)
+            or not isinstance(alpha, (int, float))
+            or not (math.isfinite(alpha) and alpha > 0)
+        ):
+            raise fail(f"alpha is {alpha!r}, not a number > 0")
+        if quantizer.n_features != len(features.names):
+            raise fail(
+                f"the quantizer was fitted on {quantizer.n_features} features but the features name "
+                f"{len(features.names)}"
+            )
+        return cls(features, quantizer, p1, counts_raw.astype(np.int64), float(alpha), options, provenance)
+
+
+def _normalize(counts: IntArray) -> FloatArray:
+    total = counts.sum()
+    if total == 0:
+        return np.full(counts.shape, np.nan)
+    return np.asarray(counts / total, dtype=np.float64)
+
+
+def _distribution_problem(p: FloatArray, n: int, name: str) -> str | None:
+    """Why ``p`` is not a strictly positive distribution over ``n`` symbols, or None."""
+    if p.shape != (n,):
+        return f"{name} has shape {p.shape}, expected {n} values (one per symbol)"
+    if not np.isfinite(p).all():
+        return f"{name} holds non-finite values"
+    if (p <= 0).any():
+        j = int(np.argmax(p <= 0))
+        return f"{name} is not a strictly positive distribution: {name}[{j}] = {float(p[j])!r}"
+    total = float(p.sum())
+    if abs(total - 1.0) > _SUM_TOLERANCE:
+        return f"{name} is not a distribution: it sums to {total!r}, not 1"
+    return None
+
+
+def _mapping(value: object, name: str) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise ModelError(f"{name} must be a JSON object, got {type(value).__name__}")
+    return value
+
+
+def _provenance(data: Mapping[str, Any]) -> Provenance:
+    scans = tuple(ScanRef(int(a), int(b), int(c), int(d)) for a, b, c, d in data["scans"])
+    return Provenance(
+        source_sha256=data["source_sha256"],
+        source_path=data["source_path"],
+        scans=scans,
+        n_pings=int(data["n_pings"]),
+        exclusion=str(data["exclusion"]),
+        n_adaptations=int(data["n_adaptations"]),
+        fitted_with=str(data["fitted_with"]),
+    )

@@ -1,0 +1,133 @@
+"""Replay of the criterion over a log, fitting p1 on a stretch of a log, and their CLI commands."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+import sonarlab as sl
+from sonarlab.cli import main
+from sonarlab.io.csv import write_csv
+from sonarlab.replay import RESULT_COLUMNS, fit_bottom, parse_scan_range, replay
+from tests.test_criterion import HALF, sector_log
+
+PIPE_SIDES = np.array([0.4, -0.4, 0.3, -0.5, 0.6, -0.3, 0.45, -0.45, 0.35, -0.6] * 2)
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    root = tmp_path_factory.mktemp("replay")
+    bottom = root / "bottom.csv"
+    survey = root / "survey.csv"
+    write_csv(bottom, [sector_log(np.full(14, 100.0), seed=3)])
+    write_csv(survey, [sector_log(PIPE_SIDES, seed=4)])
+    return bottom, survey
+
+
+def test_replay_gives_the_pipe_side(logs: tuple[Path, Path]) -> None:
+    bottom, survey = logs
+    model = fit_bottom(sl.open_log(bottom), half_angle_rad=HALF)
+    assert model.provenance.source_sha256 == sl.open_log(bottom).info().sha256
+    table = replay(sl.open_log(survey), model, half_angle_rad=HALF)
+    assert list(table.columns) == list(RESULT_COLUMNS)
+    assert len(table) == len(PIPE_SIDES)
+    evaluated = table["status"].isin(["ok", "incomplete"])
+    assert evaluated.all()
+    agree = np.sign(table["eps"].to_numpy()) == np.sign(PIPE_SIDES)
+    assert agree.mean() >= 0.9
+    np.testing.assert_allclose(table["eps"], table["d_pos"] - table["d_neg"])
+    assert table.attrs["log_sha256"] == sl.open_log(survey).info().sha256
+
+
+def test_fit_on_a_range_of_scans_records_them(logs: tuple[Path, Path]) -> None:
+    bottom, _ = logs
+    model = fit_bottom(sl.open_log(bottom), scans=(2, 5), half_angle_rad=HALF)
+    assert [s.index for s in model.provenance.scans] == [2, 3, 4]
+
+
+def test_replay_of_a_time_window(logs: tuple[Path, Path]) -> None:
+    bottom, survey = logs
+    model = fit_bottom(sl.open_log(bottom), half_angle_rad=HALF)
+    log = sl.open_log(survey)
+    full = replay(log, model, half_angle_rad=HALF)
+    t1 = int(full["t_start_ns"].iloc[3])
+    part = replay(log, model, half_angle_rad=HALF, start_ns=t1)
+    assert part["t_start_ns"].min() >= t1
+    assert len(part) == len(full) - 3
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"), [("0:30", (0, 30)), ("10:", (10, None)), (":5", (None, 5)), ("7", (7, 8))]
+)
+def test_scan_ranges(text: str, expected: tuple[int | None, int | None]) -> None:
+    assert parse_scan_range(text) == expected
+
+
+@pytest.mark.parametrize(("text", "pattern"), [("a:b", "is not START:STOP"), ("5:5", "is empty")])
+def test_bad_scan_ranges(text: str, pattern: str) -> None:
+    with pytest.raises(sl.ConfigError, match=pattern):
+        parse_scan_range(text)
+
+
+def test_cli_bottom_fit_show_and_replay(logs: tuple[Path, Path], tmp_path: Path) -> None:
+    bottom, survey = logs
+    runner = CliRunner()
+    model_file = tmp_path / "bottom.json"
+    half = str(math.degrees(HALF))
+    result = runner.invoke(
+        main,
+        ["-q", "bottom", "fit", str(bottom), "--scans", "0:10", "--half-angle", half, "-o", str(model_file)],
+    )
+    assert result.exit_code == 0, result.output
+    assert "of 10 scans; L = 8" in result.output
+    shown = runner.invoke(main, ["bottom", "show", str(model_file)])
+    assert shown.exit_code == 0, shown.output
+    assert "symbols      L = 8" in shown.output
+    out = tmp_path / "eps.csv"
+    result = runner.invoke(
+        main, ["-q", "replay", str(survey), "--bottom", str(model_file), "--half-angle", half, "-o", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    assert f"{len(PIPE_SIDES)} scans, eps for {len(PIPE_SIDES)}" in result.output
+    table = pd.read_csv(out)
+    assert (np.sign(table["eps"]) == np.sign(PIPE_SIDES)).mean() >= 0.9
+    pq = tmp_path / "eps.parquet"
+    result = runner.invoke(
+        main,
+        [
+            "-q",
+            "replay",
+            str(survey),
+            "--bottom",
+            str(model_file),
+            "--half-angle",
+            half,
+            "--divergence",
+            "hellinger",
+            "--bootstrap",
+            "50",
+            "-o",
+            str(pq),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    boot = pd.read_parquet(pq)
+    assert np.isfinite(boot[["eps_low", "eps_high"]]).all().all()
+    assert (boot["eps_low"] < boot["eps_high"]).all()
+
+
+def test_cli_replay_errors_are_one_line(logs: tuple[Path, Path], tmp_path: Path) -> None:
+    _, survey = logs
+    broken = tmp_path / "broken.json"
+    broken.write_text("{not json")
+    result = CliRunner().invoke(main, ["-q", "replay", str(survey), "--bottom", str(broken)])
+    assert result.exit_code != 0
+    assert result.output.startswith("Error: ")
+    assert "Traceback" not in result.output
+    bad_out = CliRunner().invoke(main, ["-q", "replay", str(survey), "--bottom", str(broken), "-o", "x.txt"])
+    assert "write the results as .csv or .parquet" in bad_out.output
