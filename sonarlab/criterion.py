@@ -608,7 +608,7 @@ class BottomModel:
         options = CriterionOptions() if options is None else options
         sha256 = path = None
         if isinstance(scans, Log):
-            sha256, path = scans.info().sha256, str(scans.path)
+            sha256, path = scans.sha256(), str(scans.path)
             scans = assemble_scans(scans.pings(), half_angle_rad)
         kept: list[PingBatch] = []
         refs: list[ScanRef] = []

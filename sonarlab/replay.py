@@ -100,10 +100,8 @@ def fit_bottom(
     lo, hi = scans if scans is not None else (None, None)
     chosen = _select(assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad), lo, hi)
     model = BottomModel.fit(chosen, **fit_options)
-    info = log.info()
-    return replace(
-        model, provenance=replace(model.provenance, source_sha256=info.sha256, source_path=info.path)
-    )
+    provenance = replace(model.provenance, source_sha256=log.sha256(), source_path=str(log.path))
+    return replace(model, provenance=provenance)
 
 
 def replay(
@@ -137,7 +135,7 @@ def replay(
 
     if isinstance(log, Log):
         scans: Iterable[Scan] = assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad)
-        source = log.info().sha256
+        source = log.sha256()
     else:
         scans, source = log, None
     rows: list[ScanResult] = []

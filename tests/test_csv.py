@@ -438,3 +438,15 @@ def test_ping_table_has_one_row_per_ping(tmp_path: Path) -> None:
     ]
     np.testing.assert_array_equal(table[["s0", "s1", "s2", "s3"]].to_numpy(), want.intensities)
     assert "s0" not in sl.open_log(path).ping_table(samples=False).columns
+
+
+def test_sha256_hashes_without_reading_pings(tmp_path: Path) -> None:
+    path = tmp_path / "own.csv"
+    write_csv(path, [make_batch(4)])
+    log = sl.open_log(path)
+    digest = log.sha256()
+    assert log._info is None  # no pass over the pings was needed
+    assert digest == log.info().sha256
+    renamed = tmp_path / "other-name.csv"
+    renamed.write_bytes(path.read_bytes())
+    assert sl.open_log(renamed).sha256() == digest  # a log is its bytes, not its name

@@ -77,6 +77,7 @@ class Log(ABC):
         self.speed_of_sound = speed_of_sound
         self.progress = progress
         self._info: LogInfo | None = None
+        self._sha256: str | None = None
         self._problems: list[Problem] = []
 
     # -- what a reader provides -------------------------------------------------------------
@@ -145,6 +146,14 @@ class Log(ABC):
                     yield batch
             elif keep.any():
                 yield batch.take(keep)
+
+    def sha256(self) -> str:
+        """SHA-256 of the log's content (hex), its identity; hashes the bytes, reads no pings."""
+        if self._info is not None:
+            return self._info.sha256
+        if self._sha256 is None:
+            self._sha256 = self._identity()[0]
+        return self._sha256
 
     @property
     def problems(self) -> tuple[Problem, ...]:

@@ -1,0 +1,56 @@
+"""Replay speed: read + assemble + features + quantize + eps, against bare MCAP iteration.
+
+Usage: ``python benchmarks/bench_replay.py [--pings 100000] [--samples 1200] [--repeat 3]``
+
+Writes the MCAP benchmark log of ``bench_mcap.py`` (ROS2 SonarEcho, zstd chunks), fits a bottom
+model on its first scans, then in the same run times (a) ``mcap`` ``iter_messages()`` without
+decoding, (b) sonarlab's decoded ping stream, (c) ``sonarlab.replay`` over the whole log, and
+prints pings/s and the ratios (c)/(a) (target >= 2) and (c)/(b) (what the criterion adds to
+sonarlab's own reading).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_mcap import bare, decoded, make_log, timed  # noqa: E402
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--pings", type=int, default=100_000)
+    parser.add_argument("--samples", type=int, default=1200)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+
+    import sonarlab as sl
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "replay.mcap"
+        make_log(path, args.pings, args.samples, "sonar_echo")
+        log = sl.open_log(path)
+        model = sl.fit_bottom(log, scans=(0, 20))
+
+        def run_replay() -> int:
+            return int(sl.replay(sl.open_log(path), model)["n_pings"].sum())
+
+        n_bare, t_bare, _ = timed(bare, args.repeat, path)
+        n_read, t_read, _ = timed(decoded, args.repeat, path)
+        n_replay, t_replay, _ = timed(run_replay, args.repeat)
+        print(f"{args.pings:,} pings x {args.samples} samples, {path.stat().st_size / 1e6:.0f} MB")
+        print(f"{'bare mcap iter_messages':<28} {n_bare / t_bare:>10,.0f} pings/s")
+        print(f"{'sonarlab pings()':<28} {n_read / t_read:>10,.0f} pings/s")
+        print(f"{'sonarlab replay':<28} {n_replay / t_replay:>10,.0f} pings/s")
+        print(f"replay / bare mcap      {t_bare / t_replay * n_replay / n_bare:.2f}  (target >= 2)")
+        print(f"replay / sonarlab read  {t_read / t_replay * n_replay / n_read:.2f}")
+
+
+if __name__ == "__main__":
+    main()
