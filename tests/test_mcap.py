@@ -1020,3 +1020,27 @@ def test_reading_ahead_in_a_thread_changes_nothing(tmp_path: Path) -> None:
     next(pings)
     pings.close()
     assert not [t for t in threading.enumerate() if t.name.startswith("sonarlab-mcap")]
+
+
+def test_extra_json_channels_carry_truth_beside_the_pings(tmp_path: Path) -> None:
+    from sonarlab.io.mcap import read_json_channel, write_mcap
+    from tests.conftest import make_batch
+
+    batch = make_batch(6, 4)
+    truth = [(int(t), {"pipe_angle_rad": 0.1 * i, "side": "right"}) for i, t in enumerate(batch.t_ns)]
+    path = tmp_path / "with-truth.mcap"
+    write_mcap(
+        path, [batch], extra={"/truth": truth, "/results": [(int(batch.t_ns[0]), {"eps": float("nan")})]}
+    )
+    log = sl.open_log(path)
+    assert sum(len(b) for b in log.pings()) == 6  # the extra channels are not pings
+    got = read_json_channel(path, "/truth")
+    assert got == truth
+    ((t0, rec),) = read_json_channel(path, "/results")
+    assert t0 == batch.t_ns[0] and np.isnan(rec["eps"])
+    with pytest.raises(
+        sl.ConfigError, match=r"no JSON channel '/nope' .*its JSON channels are: /results, /truth"
+    ):
+        read_json_channel(path, "/nope")
+    with pytest.raises(ValueError, match="has the pings' topic"):
+        write_mcap(tmp_path / "x.mcap", [batch], extra={"/sonar": truth})

@@ -64,10 +64,11 @@ from __future__ import annotations
 import contextlib
 import functools
 import itertools
+import json
 import struct
 import zlib
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -1363,6 +1364,7 @@ def write_mcap(
     metadata: dict[str, str] | None = None,
     chunk_size: int = 1 << 20,
     compression: Compression = "zstd",
+    extra: Mapping[str, Iterable[tuple[int, Mapping[str, Any]]]] | None = None,
 ) -> int:
     """Write pings to an MCAP file, one message per ping, with the schema embedded.
 
@@ -1387,6 +1389,9 @@ def write_mcap(
             ``{"source_sha256": ...}``.
         chunk_size: Bytes of messages per chunk before compression.
         compression: ``zstd``, ``lz4`` or ``none``.
+        extra: More channels beside the pings, ``{topic: [(t_ns, record), ...]}``: each record a
+            JSON-serializable dict (ground truth, per-scan results), written as a schemaless
+            ``json`` channel; read back with :func:`read_json_channel`. Readers of pings skip them.
 
     Returns:
         The number of pings written.
@@ -1442,8 +1447,53 @@ def write_mcap(
             writer.add_metadata(
                 METADATA_NAME, _stored_metadata(None, typename, speed_of_sound, mounting, metadata)
             )
+        for extra_topic, records in (extra or {}).items():
+            if extra_topic == topic:
+                msg = f"extra channel {extra_topic!r} has the pings' topic; give it another name"
+                raise ValueError(msg)
+            extra_id = writer.register_channel(extra_topic, "json", 0)
+            for seq, (t_ns, record) in enumerate(records):
+                data = json.dumps(dict(record), allow_nan=True, sort_keys=True).encode()
+                writer.add_message(
+                    extra_id, log_time=int(t_ns), data=data, publish_time=int(t_ns), sequence=seq
+                )
         writer.finish()
     return written
+
+
+def read_json_channel(path: str | Path, topic: str) -> list[tuple[int, dict[str, Any]]]:
+    """The records of a ``json`` channel of an MCAP file (as :func:`write_mcap`'s ``extra`` writes).
+
+    Returns:
+        ``(log time in ns, record)`` pairs in log-time order.
+
+    Raises:
+        ConfigError: the file has no such JSON channel (the message lists its JSON channels).
+        LogFormatError: a record is not JSON.
+    """
+    from mcap.reader import make_reader  # noqa: PLC0415
+
+    out: list[tuple[int, dict[str, Any]]] = []
+    found = False
+    json_topics: set[str] = set()
+    with Path(path).open("rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            if channel.message_encoding != "json":
+                continue
+            json_topics.add(channel.topic)
+            if channel.topic != topic:
+                continue
+            found = True
+            try:
+                out.append((int(message.log_time), json.loads(message.data)))
+            except ValueError as err:
+                msg = f"a record on {topic!r} at log time {message.log_time} is not JSON ({err})"
+                raise LogFormatError(msg, path=path, hint="the channel is damaged") from err
+    if not found:
+        listing = ", ".join(sorted(json_topics)) or "none"
+        msg = f"no JSON channel {topic!r} in the file"
+        raise ConfigError(msg, path=path, hint=f"its JSON channels are: {listing}")
+    return out
 
 
 def _stored_metadata(
