@@ -688,7 +688,11 @@ class BottomModel:
         return self._evaluate(scan, opts)[0]
 
     def evaluate_scans(
-        self, scans: Iterable[Scan], options: CriterionOptions | None = None
+        self,
+        scans: Iterable[Scan],
+        options: CriterionOptions | None = None,
+        *,
+        symbols_of: Callable[[Scan], IntArray] | None = None,
     ) -> Iterator[ScanResult]:
         """Evaluate scans in order, adapting p1 between them when ``options.adapt_rate > 0``.
 
@@ -702,11 +706,15 @@ class BottomModel:
         Args:
             scans: Scans in time order; consumed lazily.
             options: Evaluation options; None: the model's ``options``.
+            symbols_of: The symbols of a scan's pings when they were computed beforehand (replay
+                quantizes whole reader batches, which is cheaper than scan by scan); None:
+                :meth:`symbols` of the scan's pings. Adaptation changes p1 only, never symbols.
         """
         opts = self.options if options is None else options
         model = self
         for scan in scans:
-            result, c_pos, c_neg = model._evaluate(scan, opts)
+            symbols = None if symbols_of is None else symbols_of(scan)
+            result, c_pos, c_neg = model._evaluate(scan, opts, symbols)
             yield result
             if opts.adapt_rate > 0 and math.isfinite(result.d_pos) and math.isfinite(result.d_neg):
                 if result.d_pos < result.d_neg:
@@ -741,8 +749,12 @@ class BottomModel:
         provenance = replace(self.provenance, n_adaptations=self.provenance.n_adaptations + 1)
         return replace(self, p1=p1 / p1.sum(), provenance=provenance)
 
-    def _evaluate(self, scan: Scan, opts: CriterionOptions) -> tuple[ScanResult, IntArray, IntArray]:
-        c_pos, c_neg = self._counts(scan.pings, self.symbols(scan.pings), opts)
+    def _evaluate(
+        self, scan: Scan, opts: CriterionOptions, symbols: IntArray | None = None
+    ) -> tuple[ScanResult, IntArray, IntArray]:
+        if symbols is None:
+            symbols = self.symbols(scan.pings)
+        c_pos, c_neg = self._counts(scan.pings, symbols, opts)
         n_pos, n_neg = int(c_pos.sum()), int(c_neg.sum())
         few_pos, few_neg = n_pos < opts.min_pings, n_neg < opts.min_pings
         beta = opts.effective_pseudo_count

@@ -7,17 +7,20 @@ chosen stretch of a log (a range of scans or of time) and records where it came 
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import asdict, replace
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+import numpy.typing as npt
 from tqdm import tqdm
 
 from sonarlab.criterion import BottomModel, CriterionOptions, ScanResult
 from sonarlab.errors import ConfigError
 from sonarlab.io.base import Log
 from sonarlab.scans import assemble_scans
-from sonarlab.types import Scan
+from sonarlab.types import PingBatch, Scan
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -104,6 +107,34 @@ def fit_bottom(
     return replace(model, provenance=provenance)
 
 
+class _SymbolStore:
+    """Symbols computed per reader batch (cheaper than per scan), found again by ping index."""
+
+    def __init__(self, model: BottomModel) -> None:
+        self.model = model
+        self.chunks: deque[tuple[int, npt.NDArray[np.int64]]] = deque()
+
+    def tag(self, batches: Iterable[PingBatch]) -> Iterator[PingBatch]:
+        k = 0
+        for batch in batches:
+            self.chunks.append((k, self.model.symbols(batch)))
+            yield replace(batch, ping_index=np.arange(k, k + len(batch), dtype=np.int64))
+            k += len(batch)
+
+    def symbols_of(self, scan: Scan) -> npt.NDArray[np.int64]:
+        index = scan.pings.ping_index
+        assert index is not None  # every batch passed through tag()
+        if not len(index):
+            return np.zeros(0, np.int64)
+        first = int(index.min())
+        # Scans come in stream order: what lies before this scan is never asked for again.
+        while len(self.chunks) > 1 and self.chunks[0][0] + len(self.chunks[0][1]) <= first:
+            self.chunks.popleft()
+        base = self.chunks[0][0]
+        held = np.concatenate([c for _, c in self.chunks]) if len(self.chunks) > 1 else self.chunks[0][1]
+        return held[index - base]
+
+
 def replay(
     log: Log | Iterable[Scan],
     model: BottomModel,
@@ -133,14 +164,16 @@ def replay(
     """
     import pandas as pd  # noqa: PLC0415 - pandas is loaded only for tables
 
+    store = _SymbolStore(model)
     if isinstance(log, Log):
-        scans: Iterable[Scan] = assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad)
+        scans: Iterable[Scan] = assemble_scans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
         source = log.sha256()
+        symbols_of = store.symbols_of
     else:
-        scans, source = log, None
+        scans, source, symbols_of = log, None, None
     rows: list[ScanResult] = []
     with tqdm(unit=" scans", desc="replay", disable=not progress, delay=1.0, leave=False) as bar:
-        for result in model.evaluate_scans(scans, options):
+        for result in model.evaluate_scans(scans, options, symbols_of=symbols_of):
             rows.append(result)
             bar.update()
     frame = pd.DataFrame([asdict(r) for r in rows], columns=list(RESULT_COLUMNS))

@@ -82,6 +82,8 @@ class PingBatch:
         frequency_hz: Optional float32[n] transmit frequency in Hz.
         log_time_ns: Optional int64[n] log (receive) times, kept beside ``t_ns`` when that is the
             message header stamp.
+        ping_index: Optional int64[n] position of each ping in the stream it came from, set by
+            whoever needs to find a ping again after scan assembly (replay does).
     """
 
     t_ns: npt.NDArray[np.int64]
@@ -95,6 +97,7 @@ class PingBatch:
     gain: npt.NDArray[np.float32] | None = None
     frequency_hz: npt.NDArray[np.float32] | None = None
     log_time_ns: npt.NDArray[np.int64] | None = None
+    ping_index: npt.NDArray[np.int64] | None = None
 
     def __post_init__(self) -> None:
         t = _column("t_ns", self.t_ns, np.int64, None)
@@ -113,8 +116,10 @@ class PingBatch:
             value = getattr(self, name)
             if value is not None:
                 setattr_(self, name, _column(name, value, np.float32, n))
-        if self.log_time_ns is not None:
-            setattr_(self, "log_time_ns", _column("log_time_ns", self.log_time_ns, np.int64, n))
+        for name in ("log_time_ns", "ping_index"):
+            value = getattr(self, name)
+            if value is not None:
+                setattr_(self, name, _column(name, value, np.int64, n))
         inten = np.ascontiguousarray(self.intensities, dtype=np.float32)
         if inten.ndim != 2 or inten.shape[0] != n:
             msg = f"PingBatch.intensities must have shape ({n}, max_samples), got {inten.shape}"
@@ -157,6 +162,7 @@ class PingBatch:
             gain=pick(self.gain),
             frequency_hz=pick(self.frequency_hz),
             log_time_ns=pick(self.log_time_ns),
+            ping_index=pick(self.ping_index),
         )
 
     @staticmethod
@@ -208,10 +214,9 @@ class PingBatch:
                 ]
             )
 
-        logs = [b.log_time_ns for b in batches]
-        log_time = None
-        if all(lt is not None for lt in logs):
-            log_time = np.concatenate([lt for lt in logs if lt is not None])
+        def integers(name: str) -> npt.NDArray[np.int64] | None:
+            parts = [getattr(b, name) for b in batches]
+            return None if any(p is None for p in parts) else np.concatenate(parts)
 
         return PingBatch(
             t_ns=np.concatenate([b.t_ns for b in batches]),
@@ -224,7 +229,8 @@ class PingBatch:
             raw_angle_unit=batches[0].raw_angle_unit,
             gain=optional("gain"),
             frequency_hz=optional("frequency_hz"),
-            log_time_ns=log_time,
+            log_time_ns=integers("log_time_ns"),
+            ping_index=integers("ping_index"),
         )
 
 

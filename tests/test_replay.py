@@ -131,3 +131,23 @@ def test_cli_replay_errors_are_one_line(logs: tuple[Path, Path], tmp_path: Path)
     assert "Traceback" not in result.output
     bad_out = CliRunner().invoke(main, ["-q", "replay", str(survey), "--bottom", str(broken), "-o", "x.txt"])
     assert "write the results as .csv or .parquet" in bad_out.output
+
+
+def test_batch_symbols_give_the_same_eps_as_scan_by_scan(logs: tuple[Path, Path]) -> None:
+    bottom, survey = logs
+    model = fit_bottom(sl.open_log(bottom), half_angle_rad=HALF)
+    log = sl.open_log(survey)
+    log_path = replay(log, model, half_angle_rad=HALF)  # symbols per reader batch, found by ping index
+    scans = list(sl.assemble_scans(log.pings(), HALF))
+    scan_path = replay(scans, model)  # symbols scan by scan
+    pd.testing.assert_frame_equal(log_path, scan_path, check_like=False)
+    for scan in scans:
+        assert scan.pings.ping_index is None
+    tagged = list(sl.assemble_scans((replace_batch(b, k) for k, b in enumerate(log.pings())), HALF))
+    assert all(s.pings.ping_index is not None for s in tagged)
+
+
+def replace_batch(batch: sl.PingBatch, k: int) -> sl.PingBatch:
+    from dataclasses import replace
+
+    return replace(batch, ping_index=np.arange(len(batch), dtype=np.int64) + 10_000 * k)
