@@ -450,3 +450,19 @@ def test_sha256_hashes_without_reading_pings(tmp_path: Path) -> None:
     renamed = tmp_path / "other-name.csv"
     renamed.write_bytes(path.read_bytes())
     assert sl.open_log(renamed).sha256() == digest  # a log is its bytes, not its name
+
+
+def test_a_malformed_stored_mounting_is_a_clear_error(tmp_path: Path) -> None:
+    path = tmp_path / "own.csv"
+    write_csv(path, [make_batch(3)], mounting=sl.Mounting(200, 1, "grad"))
+    text = path.read_text().replace(
+        "# mounting: zero=200,direction=1,unit=grad", "# mounting: zero=200,direction=7"
+    )
+    path.write_text(text)
+    with pytest.raises(
+        sl.LogFormatError,
+        match=r"own\.csv: the mounting the log stores, 'zero=200,direction=7', "
+        r"does not parse .*give the mounting yourself",
+    ):
+        sl.open_log(path)
+    assert sl.open_log(path, mounting="zero=0").mounting == sl.Mounting(0.0, 1, None)  # the caller's wins

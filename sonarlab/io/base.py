@@ -9,16 +9,18 @@ A reader subclasses :class:`Log` and implements :meth:`Log._read`, a generator o
 from __future__ import annotations
 
 import hashlib
+import math
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, ClassVar, Self
 
 import numpy as np
 
-from sonarlab.errors import DataWarning, locate
+from sonarlab.config import parse_mounting
+from sonarlab.errors import ConfigError, DataWarning, LogFormatError, locate
 from sonarlab.types import (
     AngleUnit,
     FieldMapping,
@@ -35,7 +37,10 @@ from sonarlab.types import (
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Log", "file_sha256"]
+__all__ = ["DEFAULT_SPEED_OF_SOUND", "Log", "file_sha256"]
+
+DEFAULT_SPEED_OF_SOUND = 1500.0
+"""m/s: the speed of sound when neither the caller nor the log gives one."""
 
 _HASH_BLOCK = 1 << 20
 
@@ -146,6 +151,34 @@ class Log(ABC):
                     yield batch
             elif keep.any():
                 yield batch.take(keep)
+
+    def _apply_stored(self, stored: Mapping[str, str]) -> None:
+        """Take the mounting and speed of sound that a log written by sonarlab records.
+
+        The stored mounting applies unless the caller gave one; the stored speed of sound unless
+        the caller changed the default (:data:`DEFAULT_SPEED_OF_SOUND`).
+
+        Raises:
+            LogFormatError: the stored mounting does not parse.
+        """
+        text = stored.get("mounting")
+        if text and not self.mounting_given:
+            try:
+                self.mounting = parse_mounting(text)
+            except ConfigError as err:
+                raise LogFormatError(
+                    f"the mounting the log stores, {text!r}, does not parse ({err.message})",
+                    path=self.path,
+                    hint="give the mounting yourself (--mounting zero=..,direction=..,unit=..)",
+                ) from err
+        speed = stored.get("speed_of_sound")
+        if speed and self.speed_of_sound == DEFAULT_SPEED_OF_SOUND:
+            try:
+                value = float(speed)
+            except ValueError:
+                value = math.nan
+            if math.isfinite(value) and value > 0:
+                self.speed_of_sound = value
 
     def sha256(self) -> str:
         """SHA-256 of the log's content (hex), its identity; hashes the bytes, reads no pings."""

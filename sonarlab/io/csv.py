@@ -38,7 +38,6 @@ from tqdm import tqdm
 
 from sonarlab._version import __version__
 from sonarlab.angles import apply_mounting
-from sonarlab.config import parse_mounting
 from sonarlab.errors import LogFormatError, MappingError
 from sonarlab.io.base import Log
 from sonarlab.types import (
@@ -217,8 +216,7 @@ class CsvLog(Log):
                     line=1,
                     hint="upgrade sonarlab",
                 )
-            if not self.mounting_given and "mounting" in self._meta:
-                self.mounting = parse_mounting(self._meta["mounting"])
+            self._apply_stored(self._meta)
         delimiter = max(_DELIMITERS, key=header_text.count)
         header = tuple(_strip_quotes(c) for c in header_text.split(delimiter))
         rest = head[offset:].split(b"\n", 1)[0]

@@ -61,7 +61,6 @@ of sound when the caller kept the default 1500 m/s.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import itertools
 import json
@@ -79,9 +78,8 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from sonarlab._version import __version__
-from sonarlab.config import parse_mounting
 from sonarlab.errors import ConfigError, LogFormatError, SonarlabError, UnsupportedMessageError
-from sonarlab.io.base import Log
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
 from sonarlab.io.messages import (
     Adapter,
     Dialect,
@@ -134,7 +132,6 @@ _LOOSE_RUN_BYTES = 4 << 20
 _SALVAGE_PIECE = 1 << 16
 _REPORTED_PER_BATCH = 5
 _PREFETCH_UNITS = 2  # chunks read ahead: memory holds at most this many more
-_DEFAULT_SPEED_OF_SOUND = 1500.0
 _FIX_CUT = (
     "the recording was cut (the recorder stopped or the copy is incomplete): copy the file again "
     "from the vehicle, or recover it with `mcap recover`"
@@ -560,7 +557,7 @@ class McapLog(Log):
         mounting: Mounting | None = None,
         mapping: FieldMapping | None = None,
         topic: str | None = None,
-        speed_of_sound: float = _DEFAULT_SPEED_OF_SOUND,
+        speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
         progress: bool = False,
         batch_messages: int = DEFAULT_BATCH_MESSAGES,
         record_size_limit: int = DEFAULT_RECORD_SIZE_LIMIT,
@@ -612,18 +609,7 @@ class McapLog(Log):
             )
         self._choose()
         stored = layout.metadata.get(METADATA_NAME, {})
-        if not self.mounting_given and "mounting" in stored:
-            try:
-                self.mounting = parse_mounting(stored["mounting"])
-            except ConfigError as err:
-                raise ConfigError(
-                    f"the mounting stored in the log ({stored['mounting']!r}) is malformed: {err.message}",
-                    path=self.path,
-                    hint="give one: open_log(..., mounting=...) (CLI: --mounting)",
-                ) from err
-        if speed_of_sound == _DEFAULT_SPEED_OF_SOUND and "speed_of_sound" in stored:
-            with contextlib.suppress(ValueError):  # a malformed stored value leaves the default
-                self.speed_of_sound = float(stored["speed_of_sound"])
+        self._apply_stored(stored)
 
     # -- learning the layout ----------------------------------------------------------------
 
@@ -1359,7 +1345,7 @@ def write_mcap(
     topic: str = "/sonar",
     message: McapMessage = "raw_sonar_image",
     dialect: Dialect = "ros2",
-    speed_of_sound: float = _DEFAULT_SPEED_OF_SOUND,
+    speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
     mounting: Mounting | None = None,
     metadata: dict[str, str] | None = None,
     chunk_size: int = 1 << 20,

@@ -78,13 +78,12 @@ from __future__ import annotations
 import bz2
 import errno
 import json
-import math
 import re
 import shutil
 import sqlite3
 import struct
 import tempfile
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
 from typing import IO, Any, Final, Literal
@@ -94,9 +93,8 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from sonarlab._version import __version__
-from sonarlab.config import parse_mounting
 from sonarlab.errors import ConfigError, LogFormatError, UnsupportedFormatError, UnsupportedMessageError
-from sonarlab.io.base import Log
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
 from sonarlab.io.messages import (
     Adapter,
     MessageDecoder,
@@ -133,7 +131,6 @@ CUSTOM_DATA_PREFIX: Final = "sonarlab."
 """Prefix of sonarlab's keys in a ROS2 bag's ``custom_data``."""
 METADATA_FORMAT: Final = 1
 DEFAULT_BATCH_MESSAGES: Final = 2000
-DEFAULT_SPEED_OF_SOUND: Final = 1500.0
 ROSBAG2_VERSION: Final = 8
 """metadata.yaml version written: the older of the two rosbags writes (ROS 2 Iron and newer)."""
 
@@ -240,27 +237,10 @@ class _BagLog(Log):
         self._topic_name = ""
         self._msgtype = ""
 
-    def _apply_stored(self, stored: dict[str, str], where: Path) -> None:
-        """Take the mounting and speed of sound a sonarlab-written bag records."""
-        self._stored = stored
-        text = stored.get("mounting")
-        if text and not self.mounting_given:
-            try:
-                self.mounting = parse_mounting(text)
-            except ConfigError as err:
-                raise LogFormatError(
-                    f"the mounting the bag stores, {text!r}, does not parse ({err.message})",
-                    path=where,
-                    hint="give the mounting yourself (--mounting zero=..,direction=..,unit=..)",
-                ) from err
-        speed = stored.get("speed_of_sound")
-        if speed and self.speed_of_sound == DEFAULT_SPEED_OF_SOUND:
-            try:
-                value = float(speed)
-            except ValueError:
-                value = math.nan
-            if math.isfinite(value) and value > 0:
-                self.speed_of_sound = value
+    def _apply_stored(self, stored: Mapping[str, str]) -> None:
+        """Take the mounting and speed of sound a sonarlab-written bag records (see :class:`Log`)."""
+        self._stored = dict(stored)
+        super()._apply_stored(stored)
 
     def _choose(self, topics: Sequence[tuple[str, str]], typestore: Any) -> None:
         offered = [(t, ty) for t, ty in topics if t != METADATA_TOPIC]
@@ -758,7 +738,7 @@ class Rosbag1Log(_BagLog):
         self._conn_ids = frozenset(
             c.id for c in conns if c.topic == self._topic_name and c.msgtype == self._msgtype
         )
-        self._apply_stored(self._read_stored(), self.path)
+        self._apply_stored(self._read_stored())
 
     # -- the scan: where everything is ------------------------------------------------------
 
@@ -1466,7 +1446,7 @@ class Rosbag2Log(_BagLog):
             for k, v in self._layout.custom.items()
             if k.startswith(CUSTOM_DATA_PREFIX)
         }
-        self._apply_stored(stored, self.path)
+        self._apply_stored(stored)
         self._stats: dict[str, tuple[int, int | None, int | None]] | None = None
         self._pass: tuple[int, int | None, int | None] | None = None
         self._inner_time: TimeSource | None = None
