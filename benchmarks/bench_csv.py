@@ -10,7 +10,6 @@ Streaming means the peak RSS stays about the same when the log is four times lon
 from __future__ import annotations
 
 import argparse
-import resource
 import subprocess
 import sys
 import tempfile
@@ -21,6 +20,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from bench_mcap import peak_rss_mb  # noqa: E402 - VmHWM: a fresh child's own peak, not its parent's
 
 
 def make_log(path: Path, n_pings: int, n_samples: int) -> None:
@@ -55,7 +57,7 @@ def child(path: str) -> None:
     for batch in sl.open_log(path).pings():
         n += len(batch)
     dt = time.perf_counter() - t0
-    rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    rss_mb = peak_rss_mb()
     print(f"{n} {dt} {rss_mb}")
 
 
