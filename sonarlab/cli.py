@@ -697,5 +697,8 @@ def demo(ctx: click.Context, /, out: Path) -> None:
     click.echo(f"{len(found)} scans, {done} complete (run the command above for the table)")
 
 
+# Commands that live in their own modules; they import the helpers above, so they load last.
+from sonarlab import cli_eval, cli_label, cli_sim  # noqa: E402, F401
+
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())

@@ -1,0 +1,3 @@
+"""The `sonarlab label` command(s); registered on :data:`sonarlab.cli.main` on import."""
+
+from __future__ import annotations
