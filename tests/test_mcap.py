@@ -1037,7 +1037,8 @@ def test_extra_json_channels_carry_truth_beside_the_pings(tmp_path: Path) -> Non
     got = read_json_channel(path, "/truth")
     assert got == truth
     ((t0, rec),) = read_json_channel(path, "/results")
-    assert t0 == batch.t_ns[0] and np.isnan(rec["eps"])
+    assert t0 == batch.t_ns[0]
+    assert rec["eps"] is None  # standard JSON has no NaN, so other tools can parse the channel
     with pytest.raises(
         sl.ConfigError, match=r"no JSON channel '/nope' .*its JSON channels are: /results, /truth"
     ):

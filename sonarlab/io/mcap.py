@@ -67,7 +67,7 @@ import json
 import struct
 import zlib
 from collections import deque
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -80,6 +80,7 @@ from tqdm import tqdm
 from sonarlab._version import __version__
 from sonarlab.errors import ConfigError, LogFormatError, SonarlabError, UnsupportedMessageError
 from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
+from sonarlab.io.extra import Extra, check_topics, dumps
 from sonarlab.io.messages import (
     Adapter,
     Dialect,
@@ -1350,7 +1351,7 @@ def write_mcap(
     metadata: dict[str, str] | None = None,
     chunk_size: int = 1 << 20,
     compression: Compression = "zstd",
-    extra: Mapping[str, Iterable[tuple[int, Mapping[str, Any]]]] | None = None,
+    extra: Extra | None = None,
 ) -> int:
     """Write pings to an MCAP file, one message per ping, with the schema embedded.
 
@@ -1398,6 +1399,7 @@ def write_mcap(
     if compression not in codecs:
         msg = f"compression must be one of {', '.join(codecs)}, got {compression!r}"
         raise ValueError(msg)
+    check_topics(extra, topic)
     store = make_typestore(dialect)
     if message == "sonar_echo":
         typename = "ping360_sonar/msg/SonarEcho" if dialect == "ros1" else "ping360_sonar_msgs/msg/SonarEcho"
@@ -1434,12 +1436,9 @@ def write_mcap(
                 METADATA_NAME, _stored_metadata(None, typename, speed_of_sound, mounting, metadata)
             )
         for extra_topic, records in (extra or {}).items():
-            if extra_topic == topic:
-                msg = f"extra channel {extra_topic!r} has the pings' topic; give it another name"
-                raise ValueError(msg)
             extra_id = writer.register_channel(extra_topic, "json", 0)
             for seq, (t_ns, record) in enumerate(records):
-                data = json.dumps(dict(record), allow_nan=True, sort_keys=True).encode()
+                data = dumps(record).encode()
                 writer.add_message(
                     extra_id, log_time=int(t_ns), data=data, publish_time=int(t_ns), sequence=seq
                 )
@@ -1447,39 +1446,47 @@ def write_mcap(
     return written
 
 
-def read_json_channel(path: str | Path, topic: str) -> list[tuple[int, dict[str, Any]]]:
-    """The records of a ``json`` channel of an MCAP file (as :func:`write_mcap`'s ``extra`` writes).
+def read_json_channels(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
+    """Every ``json`` channel of an MCAP file (as :func:`write_mcap`'s ``extra`` writes them).
 
     Returns:
-        ``(log time in ns, record)`` pairs in log-time order.
+        ``{topic: [(log time in ns, record), ...]}``, each list in log-time order.
 
     Raises:
-        ConfigError: the file has no such JSON channel (the message lists its JSON channels).
-        LogFormatError: a record is not JSON.
+        LogFormatError: a record is not a JSON object.
     """
     from mcap.reader import make_reader  # noqa: PLC0415
 
-    out: list[tuple[int, dict[str, Any]]] = []
-    found = False
-    json_topics: set[str] = set()
+    out: dict[str, list[tuple[int, dict[str, Any]]]] = {}
     with Path(path).open("rb") as f:
         for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
             if channel.message_encoding != "json":
                 continue
-            json_topics.add(channel.topic)
-            if channel.topic != topic:
-                continue
-            found = True
             try:
-                out.append((int(message.log_time), json.loads(message.data)))
+                record = json.loads(message.data)
             except ValueError as err:
-                msg = f"a record on {topic!r} at log time {message.log_time} is not JSON ({err})"
+                msg = f"a record on {channel.topic!r} at log time {message.log_time} is not JSON ({err})"
                 raise LogFormatError(msg, path=path, hint="the channel is damaged") from err
-    if not found:
-        listing = ", ".join(sorted(json_topics)) or "none"
+            if not isinstance(record, dict):
+                msg = f"a record on {channel.topic!r} at log time {message.log_time} is no JSON object"
+                raise LogFormatError(msg, path=path, hint="the channel is not one of sonarlab's streams")
+            out.setdefault(channel.topic, []).append((int(message.log_time), record))
+    return out
+
+
+def read_json_channel(path: str | Path, topic: str) -> list[tuple[int, dict[str, Any]]]:
+    """The records of one ``json`` channel of an MCAP file, in log-time order.
+
+    Raises:
+        ConfigError: the file has no such JSON channel (the message lists its JSON channels).
+        LogFormatError: a record is not a JSON object.
+    """
+    channels = read_json_channels(path)
+    if topic not in channels:
+        listing = ", ".join(sorted(channels)) or "none"
         msg = f"no JSON channel {topic!r} in the file"
         raise ConfigError(msg, path=path, hint=f"its JSON channels are: {listing}")
-    return out
+    return channels[topic]
 
 
 def _stored_metadata(

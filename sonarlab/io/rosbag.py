@@ -95,6 +95,7 @@ from tqdm import tqdm
 from sonarlab._version import __version__
 from sonarlab.errors import ConfigError, LogFormatError, UnsupportedFormatError, UnsupportedMessageError
 from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
+from sonarlab.io.extra import Extra, check_topics, dumps
 from sonarlab.io.messages import (
     Adapter,
     MessageDecoder,
@@ -2125,6 +2126,7 @@ def write_rosbag1(
     metadata: dict[str, str] | None = None,
     compression: Compression | None = None,
     chunk_bytes: int = 1 << 20,
+    extra: Extra | None = None,
 ) -> int:
     """Write pings as a ROS1 bag (format 2.0), one message per ping, with rosbags' writer.
 
@@ -2143,6 +2145,8 @@ def write_rosbag1(
         metadata: More provenance, e.g. ``{"source_sha256": ...}``.
         compression: Chunk compression: None, ``bz2`` or ``lz4``.
         chunk_bytes: Uncompressed bytes per chunk (rosbags' default 1 MiB).
+        extra: Streams of JSON records beside the pings, ``{topic: [(t_ns, record), ...]}``, one
+            ``std_msgs/msg/String`` topic each (see :mod:`sonarlab.io.extra`).
 
     Returns:
         The number of pings written.
@@ -2156,6 +2160,7 @@ def write_rosbag1(
 
     p = Path(path)
     msgtype = _check_write(p, message, "ros1")
+    check_topics(extra, topic)
     if compression not in (None, "bz2", "lz4"):
         msg = f"compression must be None, 'bz2' or 'lz4', got {compression!r}"
         raise ValueError(msg)
@@ -2200,6 +2205,11 @@ def write_rosbag1(
                 written += len(batch)
             if source_unit is None:
                 writer.write(meta_conn, 0, meta_message())
+            for extra_topic, records in (extra or {}).items():
+                extra_conn = writer.add_connection(extra_topic, METADATA_TYPE, typestore=store)
+                for t_ns, record in records:
+                    text = string_t(data=dumps(record))
+                    writer.write(extra_conn, int(t_ns), bytes(store.serialize_ros1(text, METADATA_TYPE)))
     except BaseException:
         p.unlink(missing_ok=True)  # no half-written bag is left behind
         raise
@@ -2216,6 +2226,7 @@ def write_rosbag2(
     speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
     mounting: Mounting | None = None,
     metadata: dict[str, str] | None = None,
+    extra: Extra | None = None,
 ) -> int:
     """Write pings as a ROS2 bag folder (metadata.yaml version 8), one CDR message per ping.
 
@@ -2233,6 +2244,8 @@ def write_rosbag2(
         speed_of_sound: m/s, recorded in the messages and the metadata.
         mounting: Recorded; the reader applies it unless given another.
         metadata: More provenance, e.g. ``{"source_sha256": ...}``.
+        extra: Streams of JSON records beside the pings, ``{topic: [(t_ns, record), ...]}``, one
+            ``std_msgs/msg/String`` topic each (see :mod:`sonarlab.io.extra`).
 
     Returns:
         The number of pings written.
@@ -2245,6 +2258,7 @@ def write_rosbag2(
 
     p = Path(path)
     msgtype = _check_write(p, message, "ros2")
+    check_topics(extra, topic)
     if storage not in ("sqlite3", "mcap"):
         msg = f"storage must be 'sqlite3' or 'mcap', got {storage!r}"
         raise ValueError(msg)
@@ -2266,6 +2280,12 @@ def write_rosbag2(
                 for stamp, raw in zip(batch.t_ns.tolist(), data, strict=True):
                     writer.write(conn, stamp, raw)
                 written += len(batch)
+            string_t = store.types[METADATA_TYPE]
+            for extra_topic, records in (extra or {}).items():
+                extra_conn = writer.add_connection(extra_topic, METADATA_TYPE, typestore=store)
+                for t_ns, record in records:
+                    text = string_t(data=dumps(record))
+                    writer.write(extra_conn, int(t_ns), bytes(store.serialize_cdr(text, METADATA_TYPE)))
             values = _provenance(
                 message=message,
                 message_unit=_message_unit(message, "ros2"),

@@ -15,6 +15,7 @@ import numpy as np
 
 from sonarlab.errors import ConfigError
 from sonarlab.io.csv import write_csv
+from sonarlab.io.extra import Extra, check_topics, read_all, write_sidecar
 from sonarlab.types import Mounting, PingBatch, TimeSource
 
 if TYPE_CHECKING:
@@ -72,6 +73,7 @@ def write_pings(
     storage: Storage = "sqlite3",
     topic: str = "/sonar",
     speed_of_sound: float = 1500.0,
+    extra: Extra | None = None,
 ) -> int:
     """Write pings to ``path`` in any format sonarlab reads.
 
@@ -89,22 +91,35 @@ def write_pings(
         storage: Storage of a ROS2 bag: ``sqlite3`` or ``mcap``.
         topic: Topic of the pings in MCAP and bags.
         speed_of_sound: m/s, recorded with MCAP and bags.
+        extra: Streams of JSON records beside the pings (ground truth, tracks, results),
+            ``{topic: [(t_ns, record), ...]}``; where each format keeps them, and how to read them
+            back, is in :mod:`sonarlab.io.extra`.
 
     Returns:
         The number of pings written.
 
     Raises:
         ConfigError: the suffix names no format sonarlab writes.
-        ValueError: the pings do not fit the chosen message type.
+        ValueError: the pings do not fit the chosen message type, or an extra stream has the
+            pings' topic.
     """
     p = Path(path)
     fmt = output_format(p, format)
-    if fmt == "csv":
-        return write_csv(
-            p, pings, max_samples=max_samples, time_source=time_source, mounting=mounting, metadata=metadata
-        )
-    if fmt == "parquet":
-        return write_parquet(p, pings, time_source=time_source, mounting=mounting, metadata=metadata)
+    if fmt in ("csv", "parquet"):
+        check_topics(extra, topic)
+        if fmt == "csv":
+            n = write_csv(
+                p,
+                pings,
+                max_samples=max_samples,
+                time_source=time_source,
+                mounting=mounting,
+                metadata=metadata,
+            )
+        else:
+            n = write_parquet(p, pings, time_source=time_source, mounting=mounting, metadata=metadata)
+        write_sidecar(p, extra)
+        return n
     if fmt == "mcap":
         from sonarlab.io.mcap import write_mcap  # noqa: PLC0415 - each container loads its library
 
@@ -117,6 +132,7 @@ def write_pings(
             speed_of_sound=speed_of_sound,
             mounting=mounting,
             metadata=metadata,
+            extra=extra,
         )
     from sonarlab.io.rosbag import write_rosbag1, write_rosbag2  # noqa: PLC0415
 
@@ -129,6 +145,7 @@ def write_pings(
             speed_of_sound=speed_of_sound,
             mounting=mounting,
             metadata=metadata,
+            extra=extra,
         )
     return write_rosbag2(
         p,
@@ -139,6 +156,7 @@ def write_pings(
         speed_of_sound=speed_of_sound,
         mounting=mounting,
         metadata=metadata,
+        extra=extra,
     )
 
 
@@ -157,7 +175,8 @@ def convert(
     """Copy a log's pings (optionally those in ``[start_ns, stop_ns)``) into another format.
 
     The output records the log's mounting, speed of sound, time source and provenance (source
-    SHA-256 and format), so reading it back gives the same pings and angles.
+    SHA-256 and format), so reading it back gives the same pings and angles; the log's extra
+    streams (:mod:`sonarlab.io.extra`: ground truth, tracks) are copied along whole.
 
     Returns:
         The number of pings written.
@@ -180,6 +199,7 @@ def convert(
         storage=storage,
         topic=topic,
         speed_of_sound=log.speed_of_sound,
+        extra=read_all(log.path),
     )
 
 
