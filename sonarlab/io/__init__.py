@@ -20,9 +20,19 @@ from sonarlab.io import mcap as mcap_reader
 from sonarlab.io import pingviewer as pingviewer_reader
 from sonarlab.io import rosbag as rosbag_reader
 from sonarlab.io.base import Log, file_sha256
+from sonarlab.io.extra import extra_topics, read_extra
 from sonarlab.types import FieldMapping, LogFormat, Mounting
 
-__all__ = ["READERS", "Log", "ReaderEntry", "file_sha256", "open_log", "sniff_format"]
+__all__ = [
+    "READERS",
+    "Log",
+    "ReaderEntry",
+    "extra_topics",
+    "file_sha256",
+    "open_log",
+    "read_extra",
+    "sniff_format",
+]
 
 _SNIFF_BYTES = 1 << 16
 
