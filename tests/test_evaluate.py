@@ -1,0 +1,283 @@
+"""Evaluation of the criterion against labels: counts, the Wilson interval, bins, misses."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from sonarlab.errors import ConfigError
+from sonarlab.evaluate import compare, evaluate, spearman, wilson_interval
+
+T0 = 1_780_308_000_000_000_000
+SCAN_NS = 1_000_000_000
+SHA = "ab" * 32
+
+
+def results(eps: Sequence[float], sha: str | None = SHA) -> pd.DataFrame:
+    """Replay-like results: scan k spans [T0 + k s, T0 + k s + 0.9 s]."""
+    n = len(eps)
+    start = T0 + SCAN_NS * np.arange(n, dtype=np.int64)
+    frame = pd.DataFrame(
+        {
+            "scan_index": np.arange(n, dtype=np.int64),
+            "t_start_ns": start,
+            "t_end_ns": start + 900_000_000,
+            "n_pings": np.full(n, 60, np.int64),
+            "eps": np.asarray(eps, dtype=np.float64),
+            "status": ["ok" if math.isfinite(e) else "few_pings_pos" for e in eps],
+        }
+    )
+    frame.attrs["log_sha256"] = sha
+    return frame
+
+
+def labels(
+    rows: Sequence[tuple[int, str, float, str | None]],
+    *,
+    label_set: str = "default",
+    sha: str = SHA,
+) -> pd.DataFrame:
+    """Label frame from (t_ns offset from T0, kind, pipe angle in degrees or NaN, side)."""
+    data = [
+        {
+            "revision": i + 1,
+            "log_sha256": sha,
+            "t_ns": T0 + dt,
+            "kind": kind,
+            "pipe_angle_rad": math.radians(deg),
+            "side": side if side is not None or math.isnan(deg) else ("right" if deg > 0 else "left"),
+            "label_set": label_set,
+        }
+        for i, (dt, kind, deg, side) in enumerate(rows)
+    ]
+    frame = pd.DataFrame(
+        data, columns=["revision", "log_sha256", "t_ns", "kind", "pipe_angle_rad", "side", "label_set"]
+    )
+    return frame.astype({"t_ns": "int64"})
+
+
+def at(k: int) -> int:
+    """A time in the middle of scan k, relative to T0."""
+    return k * SCAN_NS + 400_000_000
+
+
+NAN = math.nan
+
+
+@pytest.mark.parametrize(
+    ("k", "n", "low", "high"),
+    [
+        (84, 100, 0.7558, 0.8991),
+        (0, 10, 0.0, 0.2775),
+        (10, 10, 0.7225, 1.0),
+        (1, 2, 0.0945, 0.9055),
+    ],
+)
+def test_wilson_interval_known_values(k: int, n: int, low: float, high: float) -> None:
+    lo, hi = wilson_interval(k, n)
+    assert lo == pytest.approx(low, abs=5e-4)
+    assert hi == pytest.approx(high, abs=5e-4)
+
+
+def test_wilson_interval_other_level_and_empty() -> None:
+    lo90, hi90 = wilson_interval(84, 100, 0.90)
+    lo95, hi95 = wilson_interval(84, 100)
+    assert lo95 < lo90 < 0.84 < hi90 < hi95
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    with pytest.raises(ConfigError, match="0 <= k <= n"):
+        wilson_interval(5, 3)
+    with pytest.raises(ConfigError, match="level"):
+        wilson_interval(1, 3, 1.5)
+
+
+def test_spearman() -> None:
+    assert spearman([1, 2, 3, 4], [10, 20, 30, 35]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3, 4], [4, 3, 2, 1]) == pytest.approx(-1.0)
+    assert math.isnan(spearman([1, 2], [1, 2]))
+    assert math.isnan(spearman([1, 2, 3, np.nan], [np.nan, 1, 1, 1]))
+
+
+def test_counts_with_every_kind_of_scan() -> None:
+    eps = [0.5, -0.4, 0.3, 0.0, NAN, 0.2, -0.1, 0.7, 0.2, 0.1, -0.3, 0.4]
+    lab = labels(
+        [
+            (at(0), "pipe_angle", 10.0, None),  # right, eps > 0: correct
+            (at(1), "pipe_angle", -8.0, None),  # left, eps < 0: correct
+            (at(2), "pipe_angle", -3.0, None),  # left, eps > 0: miss
+            (at(3), "pipe_angle", 6.0, None),  # eps exactly 0: no side, not evaluable
+            (at(4), "pipe_angle", 6.0, None),  # NaN eps
+            (at(5), "absent", NAN, None),
+            (at(6), "unusable", NAN, None),
+            (at(7), "side_only", NAN, "right"),  # side only, correct
+            (at(8), "side_only", NAN, "center"),  # center: not evaluable
+            (at(9), "pipe_angle", 0.5, None),  # inside a 1-degree dead band
+            # scan 10 has no label
+            (at(11), "pipe_angle", 25.0, None),  # correct
+            (50 * SCAN_NS, "pipe_angle", 4.0, None),  # after the last scan: matches no scan
+            (950_000_000, "pipe_angle", 4.0, None),  # between scans 0 and 1
+        ]
+    )
+    ev = evaluate(results(eps), lab, dead_band_rad=math.radians(1.0))
+    assert ev.n_scans == 12
+    assert ev.n_labelled == 11
+    assert ev.n_evaluated == 5
+    assert ev.n_correct == 4
+    assert ev.agreement == pytest.approx(0.8)
+    assert (ev.ci_low, ev.ci_high) == pytest.approx(wilson_interval(4, 5))
+    assert ev.label_set == "default"
+    assert ev.log_sha256 == SHA
+    assert list(ev.joined["reason"]) == [
+        "evaluated",
+        "evaluated",
+        "evaluated",
+        "eps_zero",
+        "no_eps",
+        "absent",
+        "unusable",
+        "evaluated",
+        "center",
+        "dead_band",
+        "no_label",
+        "evaluated",
+    ]
+    assert list(ev.misses["scan_index"]) == [2]
+    assert list(ev.unlabelled["scan_index"]) == [10]
+    assert sorted(ev.unmatched["t_ns"] - T0) == [950_000_000, 50 * SCAN_NS]
+    assert ev.headline() == "4/5 correct sign  80.0% [37.6%, 96.4%]"
+
+
+def test_without_dead_band_small_angles_count() -> None:
+    ev = evaluate(
+        results([0.1, -0.1]), labels([(at(0), "pipe_angle", 0.5, None), (at(1), "pipe_angle", 0.5, None)])
+    )
+    assert ev.n_evaluated == 2
+    assert ev.n_correct == 1
+    narrow = evaluate(
+        results([0.1, -0.1]),
+        labels([(at(0), "pipe_angle", 0.5, None), (at(1), "pipe_angle", 0.5, None)]),
+        dead_band_rad=math.radians(0.5),
+    )
+    assert narrow.n_evaluated == 0
+    assert set(narrow.joined["reason"]) == {"dead_band"}
+    assert math.isnan(narrow.agreement)
+    assert narrow.headline().startswith("0/0")
+
+
+def test_a_label_exactly_on_the_scan_bounds_belongs_to_it() -> None:
+    lab = labels([(0, "pipe_angle", 5.0, None), (900_000_000, "pipe_angle", -5.0, None)])
+    ev = evaluate(results([0.2]), lab)
+    assert ev.n_labelled == 1
+    assert len(ev.superseded) == 1
+    # the later revision wins: -5 degrees (left) against eps > 0
+    assert ev.n_correct == 0
+    assert ev.joined["pipe_angle_rad"].iloc[0] == pytest.approx(math.radians(-5.0))
+
+
+def test_labels_without_scans_and_scans_without_labels() -> None:
+    ev = evaluate(results([]), labels([(at(0), "pipe_angle", 5.0, None)]))
+    assert ev.n_scans == 0
+    assert len(ev.unmatched) == 1
+    empty = evaluate(results([0.3, 0.2]), labels([]))
+    assert empty.n_labelled == 0
+    assert len(empty.unlabelled) == 2
+    assert empty.label_set is None
+
+
+def test_the_angle_table_puts_misses_near_zero() -> None:
+    angles = [1.0, -1.5, 3.0, -4.0, 8.0, -12.0, 30.0, 45.0]
+    eps = [-0.1, 0.2, 0.1, -0.3, 0.5, -0.8, 1.2, 0.9]  # the two below 2 degrees are wrong
+    lab = labels([(at(k), "pipe_angle", a, None) for k, a in enumerate(angles)])
+    lab = pd.concat([lab, labels([(at(8), "side_only", NAN, "left")])], ignore_index=True)
+    ev = evaluate(results([*eps, -0.2]), lab)
+    table = ev.by_angle.set_index("bin")
+    assert list(table.index) == [
+        "[0, 2) deg",
+        "[2, 5) deg",
+        "[5, 10) deg",
+        "[10, 20) deg",
+        "[20, 180] deg",
+        "side only",
+    ]
+    assert list(table["n_evaluated"]) == [2, 2, 1, 1, 2, 1]
+    assert list(table["n_correct"]) == [0, 2, 1, 1, 2, 1]
+    assert table["n_evaluated"].sum() == ev.n_evaluated
+    assert ev.spearman == pytest.approx(spearman(eps, angles))
+    assert ev.spearman > 0.5
+
+
+def test_label_sets_must_be_chosen_when_there_are_several() -> None:
+    lab = pd.concat(
+        [
+            labels([(at(0), "pipe_angle", 5.0, None)], label_set="alice"),
+            labels([(at(0), "pipe_angle", -5.0, None)], label_set="bob"),
+        ],
+        ignore_index=True,
+    )
+    with pytest.raises(ConfigError, match=r"2 label sets \(alice, bob\); choose one"):
+        evaluate(results([0.4]), lab)
+    assert evaluate(results([0.4]), lab, label_set="alice").n_correct == 1
+    assert evaluate(results([0.4]), lab, label_set="bob").n_correct == 0
+    with pytest.raises(ConfigError, match="no label set 'carol': the labels hold alice, bob"):
+        evaluate(results([0.4]), lab, label_set="carol")
+
+
+def test_labels_of_another_log_are_refused() -> None:
+    with pytest.raises(ConfigError, match="not for the results' log"):
+        evaluate(results([0.4]), labels([(at(0), "pipe_angle", 5.0, None)], sha="cd" * 32))
+    # results without a known log take the labels as given
+    assert evaluate(results([0.4], sha=None), labels([(at(0), "pipe_angle", 5.0, None)])).n_correct == 1
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"dead_band_rad": -0.1}, "dead band"),
+        ({"dead_band_rad": math.nan}, "dead band"),
+        ({"angle_bins_deg": [0, 10, 5]}, "increasing"),
+        ({"angle_bins_deg": [3]}, "increasing"),
+    ],
+)
+def test_bad_options(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        evaluate(results([0.1]), labels([]), **kwargs)  # type: ignore[arg-type]
+
+
+def test_missing_columns_are_named() -> None:
+    with pytest.raises(ConfigError, match="results lack column"):
+        evaluate(results([0.1]).drop(columns=["eps"]), labels([]))
+    with pytest.raises(ConfigError, match=r"labels lack column.*kind"):
+        evaluate(results([0.1]), labels([]).drop(columns=["kind"]))
+
+
+def test_to_dict_is_json() -> None:
+    ev = evaluate(
+        results([0.5, -0.2, NAN]),
+        labels(
+            [
+                (at(0), "pipe_angle", -5.0, None),
+                (at(1), "pipe_angle", -5.0, None),
+                (at(2), "absent", NAN, None),
+            ]
+        ),
+    )
+    data = json.loads(json.dumps(ev.to_dict(), allow_nan=False))
+    assert data["n_evaluated"] == 2
+    assert data["n_correct"] == 1
+    assert data["misses"][0]["scan_index"] == 0
+    assert data["misses"][0]["label_t_ns"] == T0 + at(0)
+    assert data["reasons"] == {"evaluated": 2, "absent": 1}
+    assert data["spearman"] is None
+
+
+def test_compare_side_by_side() -> None:
+    lab = labels([(at(k), "pipe_angle", a, None) for k, a in enumerate([5.0, -5.0, 7.0])])
+    table = compare({"kl": results([0.1, -0.1, 0.3]), "js": results([0.1, 0.1, NAN])}, lab)
+    assert list(table["name"]) == ["kl", "js"]
+    assert list(table["n_correct"]) == [3, 1]
+    assert list(table["n_evaluated"]) == [3, 2]
+    assert list(table["n_no_eps"]) == [0, 1]
