@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -12,19 +13,35 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 import sonarlab.plot as slp
+from sonarlab.criterion import BottomModel
 from sonarlab.errors import ConfigError
+from sonarlab.evaluate import Evaluation
+from sonarlab.evaluate import evaluate as sl_evaluate
+from sonarlab.types import Scan
+from tests.test_criterion import scans_of, seabed_scans, sector_log
+from tests.test_evaluate import at, labels, results
 
 
 def lines_with(ax: Axes, marker: str) -> list[Line2D]:
     return [ln for ln in ax.get_lines() if ln.get_marker() == marker]
 
 
+def n_points(lines: list[Line2D]) -> int:
+    return sum(len(np.asarray(ln.get_xdata())) for ln in lines)
+
+
 def assert_labelled(fig: Figure) -> None:
-    """Every axes that shows data names its quantity and unit on both axes."""
+    """Every axes that shows data names its quantity and unit on both axes (colour bars: one)."""
     for ax in fig.axes:
+        if hasattr(ax, "_colorbar"):
+            assert "(" in ax.get_ylabel() + ax.get_xlabel()
+            continue
         if not ax.get_visible() or not ax.has_data():
             continue
-        for text in (ax.get_xlabel(), ax.get_ylabel()):
+        xlabel = ax.get_xlabel() or next(
+            (a.get_xlabel() for a in ax.get_shared_x_axes().get_siblings(ax) if a.get_xlabel()), ""
+        )
+        for text in (xlabel, ax.get_ylabel()):
             assert text, f"unlabelled axis in {ax.get_title()!r}"
             assert "(" in text and ")" in text, f"no unit in axis label {text!r}"
 
@@ -76,3 +93,144 @@ def test_sim_plots_name_missing_columns() -> None:
         slp.tracking_error(sim_track().drop(columns=["e_traj_m"]))
     with pytest.raises(ConfigError, match=r"shape \(n, 2\)"):
         slp.track(sim_track(), np.zeros(4))
+
+
+# -- evaluation figures -----------------------------------------------------------------------
+
+
+def evaluation_with_misses() -> Evaluation:
+    angles_deg = [1.0, -1.5, 3.0, -4.0, 8.0, -12.0, 30.0, 0.2]
+    eps = [-0.1, 0.2, 0.1, -0.3, 0.5, -0.8, 1.2, 0.05]  # two misses; the last is in the dead band
+    lab = labels([(at(k), "pipe_angle", a, None) for k, a in enumerate(angles_deg)])
+    lab = pd.concat(
+        [lab, labels([(at(8), "side_only", math.nan, "right"), (at(9), "absent", math.nan, None)])]
+    )
+    return sl_evaluate(results([*eps, 0.3, math.nan]), lab, dead_band_rad=math.radians(0.5))
+
+
+def test_eps_angle_draws_one_plus_per_miss() -> None:
+    ev = evaluation_with_misses()
+    assert ev.n_evaluated - ev.n_correct == 2
+    fig = slp.eps_angle(ev)
+    ax = fig.axes[0]
+    assert_labelled(fig)
+    assert "deg" in ax.get_xlabel()
+    pluses = lines_with(ax, "+")
+    assert n_points(pluses) == 2
+    dots = lines_with(ax, "o")
+    assert n_points(dots) == 5  # 5 placed + side-only not
+    xs = np.sort(np.concatenate([np.asarray(ln.get_xdata(), dtype=np.float64) for ln in pluses]))
+    np.testing.assert_allclose(xs, [-1.5, 1.0])
+    assert ax.get_title() == ev.headline()
+    texts = [t.get_text() for t in ax.get_legend().get_texts()]  # type: ignore[union-attr]
+    assert "side-only labels, not shown (1)" in texts
+    # the joined frame alone works too
+    again = slp.eps_angle(ev.joined).axes[0]
+    assert n_points(lines_with(again, "+")) == 2
+
+
+def test_eps_angle_wants_joined_columns() -> None:
+    with pytest.raises(ConfigError, match="lacks"):
+        slp.eps_angle(pd.DataFrame({"eps": [0.1]}))
+
+
+def test_series_over_time_with_labels() -> None:
+    ev = evaluation_with_misses()
+    res = results([-0.1, 0.2, 0.1, -0.3, 0.5, -0.8, 1.2, 0.05, 0.3, math.nan])
+    lab = pd.concat(
+        [
+            labels(
+                [
+                    (at(k), "pipe_angle", a, None)
+                    for k, a in enumerate([1.0, -1.5, 3.0, -4.0, 8.0, -12.0, 30.0])
+                ]
+            ),
+            labels([(at(8), "side_only", math.nan, "right"), (at(9), "absent", math.nan, None)]),
+        ]
+    )
+    fig = slp.series(res, lab)
+    assert len(fig.axes) == 2
+    assert_labelled(fig)
+    ax_eps, ax_lab = fig.axes
+    eps_line = ax_eps.get_lines()[1]
+    t = np.asarray(eps_line.get_xdata(), dtype=np.float64)
+    assert t[0] == pytest.approx(0.45)  # mid-scan, seconds since the first scan starts
+    assert t[-1] == pytest.approx(9.45)
+    assert n_points(lines_with(ax_eps, "+")) == ev.n_wrong
+    assert n_points(lines_with(ax_lab, "^")) == 1
+    assert n_points(lines_with(ax_lab, "x")) == 1
+    alone = slp.series(res)
+    assert len(alone.axes) == 1
+    assert_labelled(alone)
+
+
+# -- scan figures -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def model_and_scans() -> tuple[BottomModel, list[Scan]]:
+    model = BottomModel.fit(seabed_scans())
+    return model, scans_of(sector_log([0.5, -0.4], seed=5))
+
+
+def test_scan_fan_with_eps_and_pipe_centre(model_and_scans: tuple[BottomModel, list[Scan]]) -> None:
+    model, scans = model_and_scans
+    s = scans[0]
+    result = model.evaluate_scan(s)
+    angle = math.atan2(0.5, 2.0)
+    fig = slp.scan(s, result=result, label={"pipe_angle_rad": angle, "side": "right", "kind": "pipe_angle"})
+    ax = fig.axes[0]
+    assert_labelled(fig)
+    title = ax.get_title()
+    assert f"ε = {result.eps:+.3f}" in title
+    assert f"pipe at {math.degrees(angle):+.1f}° (starboard)" in title
+    assert "wrong sign" not in title
+    names = [ln.get_label() for ln in ax.get_lines()]
+    assert "sonar axis" in names
+    assert "pipe centre" in names
+    assert fig.axes[1].get_ylabel() == "intensity (raw device units)"  # the colour bar
+    wrong = slp.scan(s, result=result, label=-angle).axes[0].get_title()
+    assert "wrong sign" in wrong
+    row = pd.Series({"eps": float("nan")})
+    assert "ε undefined" in slp.scan(s, result=row).axes[0].get_title()
+
+
+def test_profiles_from_pipe_and_seabed(model_and_scans: tuple[BottomModel, list[Scan]]) -> None:
+    _, scans = model_and_scans
+    s = scans[0]
+    angle = math.atan2(0.5, 2.0)
+    fig = slp.profiles(s, angle, n=3)
+    ax_pipe, ax_bed = fig.axes
+    assert ax_pipe.get_xlabel() == "range (m)"
+    assert ax_pipe.get_ylabel() == "intensity (raw device units)"
+    assert len(ax_pipe.get_lines()) == 3
+    assert len(ax_bed.get_lines()) == 3
+    pipe_angles = [float(str(ln.get_label()).rstrip("°")) for ln in ax_pipe.get_lines()]
+    bed_angles = [float(str(ln.get_label()).rstrip("°")) for ln in ax_bed.get_lines()]
+    assert all(abs(a - math.degrees(angle)) < 2.0 for a in pipe_angles)
+    assert all(abs(a - math.degrees(angle)) > 20.0 for a in bed_angles)
+    # the pipe echo is earlier and sharper: its peak comes at a shorter range than the seabed's
+    r = np.asarray(ax_pipe.get_lines()[0].get_xdata(), dtype=np.float64)
+    peak_pipe = r[np.argmax(np.asarray(ax_pipe.get_lines()[0].get_ydata(), dtype=np.float64))]
+    peak_bed = r[np.argmax(np.asarray(ax_bed.get_lines()[0].get_ydata(), dtype=np.float64))]
+    assert peak_pipe < peak_bed
+    with pytest.raises(ConfigError, match="finite pipe angle"):
+        slp.profiles(s, math.nan)
+
+
+def test_hist_of_a_scan(model_and_scans: tuple[BottomModel, list[Scan]]) -> None:
+    model, scans = model_and_scans
+    s = scans[1]
+    fig = slp.hist(model, s)
+    ax = fig.axes[0]
+    assert_labelled(fig)
+    bars = ax.containers
+    assert len(bars) == 3
+    v_pos, v_neg = model.histograms(s)
+    heights = [np.array([p.get_height() for p in c]) for c in bars]
+    np.testing.assert_allclose(heights[0], v_pos)
+    np.testing.assert_allclose(heights[1], v_neg)
+    np.testing.assert_allclose(heights[2], model.p1)
+    result = model.evaluate_scan(s)
+    assert f"ε = {result.eps:+.3f}" in ax.get_title()
+    assert result.eps < 0  # pipe to port in this scan
