@@ -1,0 +1,193 @@
+"""The label store's SQLite schema, as numbered migrations recorded in the database.
+
+A migration is applied once, in order, inside one transaction, and recorded in
+``schema_migrations`` with the time and the sonarlab version that applied it. A migration is
+never edited once released: a change of schema is a new migration at the end of
+:data:`MIGRATIONS`. A store whose recorded version is newer than :data:`SCHEMA_VERSION` was
+written by a newer sonarlab; it is refused with a clear error, never rewritten.
+
+Version 1 holds the logs and the revisions of labels. Version 2 adds the ``reason`` of a label
+and makes the revisions append-only in the database itself (triggers refuse ``UPDATE`` and
+``DELETE``).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from typing import Final
+
+from sonarlab._version import __version__
+from sonarlab.errors import LabelStoreError
+
+__all__ = ["APPLICATION_ID", "MIGRATIONS", "SCHEMA_VERSION", "Migration", "migrate", "schema_version"]
+
+APPLICATION_ID: Final = 0x534F4E4C
+"""``PRAGMA application_id`` of a sonarlab label store ("SONL")."""
+
+
+@dataclass(frozen=True, slots=True)
+class Migration:
+    """One step of the schema.
+
+    Attributes:
+        version: The schema version the step leads to (1, 2, ...).
+        name: What it does, recorded in the database.
+        statements: SQL statements run in order, inside the migration's transaction.
+    """
+
+    version: int
+    name: str
+    statements: tuple[str, ...]
+
+
+MIGRATIONS: Final[tuple[Migration, ...]] = (
+    Migration(
+        1,
+        "logs and label revisions",
+        (
+            """
+            CREATE TABLE logs (
+                sha256 TEXT PRIMARY KEY CHECK (length(sha256) = 64),
+                size_bytes INTEGER,
+                format TEXT,
+                topic TEXT,
+                first_path TEXT,
+                first_seen_at TEXT NOT NULL
+            )
+            """,
+            """
+            CREATE TABLE annotations (
+                id INTEGER PRIMARY KEY AUTOINCREMENT,
+                log_sha256 TEXT NOT NULL REFERENCES logs (sha256),
+                label_set TEXT NOT NULL,
+                t_ns INTEGER NOT NULL,
+                scan_index INTEGER,
+                t_start_ns INTEGER,
+                t_end_ns INTEGER,
+                kind TEXT CHECK (kind IN ('pipe_angle', 'side_only', 'absent', 'unusable')),
+                pipe_angle_rad REAL,
+                side TEXT CHECK (side IN ('left', 'right', 'center')),
+                confidence REAL,
+                annotator TEXT NOT NULL,
+                source TEXT NOT NULL CHECK (source IN ('manual', 'import', 'simulator', 'model')),
+                tool TEXT NOT NULL,
+                tool_version TEXT NOT NULL,
+                created_at TEXT NOT NULL,
+                supersedes INTEGER UNIQUE REFERENCES annotations (id),
+                retracted INTEGER NOT NULL DEFAULT 0 CHECK (retracted IN (0, 1)),
+                note TEXT,
+                CHECK (retracted = 1 OR kind IS NOT NULL)
+            )
+            """,
+            "CREATE INDEX annotations_scan ON annotations (log_sha256, label_set, t_ns)",
+        ),
+    ),
+    Migration(
+        2,
+        "reason of a label; revisions append-only",
+        (
+            "ALTER TABLE annotations ADD COLUMN reason TEXT",
+            """
+            CREATE TRIGGER annotations_no_update BEFORE UPDATE ON annotations
+            BEGIN
+                SELECT RAISE(ABORT, 'label revisions are append-only: add a new revision instead');
+            END
+            """,
+            """
+            CREATE TRIGGER annotations_no_delete BEFORE DELETE ON annotations
+            BEGIN
+                SELECT RAISE(ABORT, 'label revisions are append-only: retract the label instead');
+            END
+            """,
+        ),
+    ),
+)
+
+SCHEMA_VERSION: Final = MIGRATIONS[-1].version
+"""The schema version this sonarlab writes."""
+
+_MIGRATIONS_TABLE = """
+CREATE TABLE IF NOT EXISTS schema_migrations (
+    version INTEGER PRIMARY KEY,
+    name TEXT NOT NULL,
+    applied_at TEXT NOT NULL,
+    sonarlab_version TEXT NOT NULL
+)
+"""
+
+
+def _now() -> str:
+    return datetime.now(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def schema_version(conn: sqlite3.Connection) -> int:
+    """The schema version recorded in a store (0 for an empty database)."""
+    row = conn.execute(
+        "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'schema_migrations'"
+    ).fetchone()
+    if not row[0]:
+        return 0
+    found = conn.execute("SELECT max(version) FROM schema_migrations").fetchone()[0]
+    return int(found or 0)
+
+
+def migrate(conn: sqlite3.Connection, path: str, *, upto: int = SCHEMA_VERSION) -> int:
+    """Bring a store's schema to version ``upto``, applying the missing migrations in order.
+
+    The connection must be in autocommit mode (``isolation_level=None``); the check and the
+    migrations run in one ``BEGIN IMMEDIATE`` transaction, so two processes opening a new store
+    at once migrate it once.
+
+    Args:
+        conn: An open connection to the store.
+        path: The store's path, for messages.
+        upto: The version to reach (tests build old stores with it).
+
+    Returns:
+        The schema version after migrating.
+
+    Raises:
+        LabelStoreError: the database belongs to another application, is not a label store, or
+            was written by a newer sonarlab.
+    """
+    conn.execute("BEGIN IMMEDIATE")
+    try:
+        app = conn.execute("PRAGMA application_id").fetchone()[0]
+        current = schema_version(conn)
+        if current == 0:
+            tables = conn.execute("SELECT count(*) FROM sqlite_master WHERE type = 'table'").fetchone()[0]
+            if app not in (0, APPLICATION_ID) or tables:
+                raise LabelStoreError(
+                    "the database is not a sonarlab label store (it holds other tables)",
+                    path=path,
+                    hint="give --store a new file name or an existing label store",
+                )
+        elif app != APPLICATION_ID:
+            raise LabelStoreError("the database is not a sonarlab label store", path=path)
+        if current > SCHEMA_VERSION:
+            raise LabelStoreError(
+                f"the label store has schema version {current}, newer than this sonarlab's "
+                f"{SCHEMA_VERSION} (sonarlab {__version__})",
+                path=path,
+                hint="upgrade sonarlab to open it; the store was left untouched",
+            )
+        if current < upto:
+            conn.execute(_MIGRATIONS_TABLE)
+            conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+            for step in MIGRATIONS:
+                if current < step.version <= upto:
+                    for statement in step.statements:
+                        conn.execute(statement)
+                    conn.execute(
+                        "INSERT INTO schema_migrations (version, name, applied_at, sonarlab_version) "
+                        "VALUES (?, ?, ?, ?)",
+                        (step.version, step.name, _now(), __version__),
+                    )
+            current = upto
+        conn.execute("COMMIT")
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    return current

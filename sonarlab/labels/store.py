@@ -1,0 +1,816 @@
+"""The label store: hand-marked pipe positions, kept as append-only revisions in SQLite.
+
+One SQLite file (standard library ``sqlite3``) in WAL mode with foreign keys on, a busy timeout
+and short ``BEGIN IMMEDIATE`` transactions, so that several annotators can write to one store at
+once. Its schema is a list of numbered migrations (:mod:`sonarlab.labels.schema`).
+
+**Chains.** The labels of one scan in one label set form a chain of revisions: each revision
+supersedes the one before it, and a retraction is a revision that leaves the scan unlabelled
+until a later one labels it again. The current label of a scan is the newest revision of its
+chain, unless that is a retraction. Nothing is ever updated or deleted.
+
+**Which chain a new revision joins.** A scan is named by a time ``t_ns`` inside it; the bounds
+``[t_start_ns, t_end_ns]`` of the scan as seen when labelling are stored with it. A new revision
+of log ``L`` in label set ``S`` at time ``t`` supersedes the chain head (the newest revision,
+label or retraction) of ``L`` and ``S`` that
+
+1. has stored bounds containing ``t``, or has no bounds and the same ``t_ns``; or, when no head
+   does,
+2. has its ``t_ns`` inside the new revision's own bounds.
+
+When no head matches, the revision starts a new chain; when several match, the store is asked
+to merge two scans and refuses (:class:`~sonarlab.errors.LabelStoreError`). A revision given
+without bounds that continues a chain inherits the bounds of the head it supersedes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+import sqlite3
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, fields
+from datetime import UTC, datetime
+from pathlib import Path
+from types import TracebackType
+from typing import TYPE_CHECKING, Any, Final, Literal, Self, get_args
+
+from sonarlab._version import __version__
+from sonarlab.errors import LabelStoreError
+from sonarlab.labels.schema import migrate
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from sonarlab.io.base import Log
+    from sonarlab.labels.transfer import ImportReport
+    from sonarlab.types import LogInfo
+
+__all__ = [
+    "HISTORY_COLUMNS",
+    "KINDS",
+    "LABEL_COLUMNS",
+    "SIDES",
+    "SOURCES",
+    "Kind",
+    "LabelStore",
+    "Revision",
+    "Side",
+    "Source",
+    "default_annotator",
+]
+
+Kind = Literal["pipe_angle", "side_only", "absent", "unusable"]
+"""What a label says: the pipe centre's angle, only its side, no pipe in view, or a bad scan."""
+Side = Literal["left", "right", "center"]
+"""Side of the sonar axis the pipe is on: left = port (negative angles), right = starboard."""
+Source = Literal["manual", "import", "simulator", "model"]
+"""Where a label came from."""
+
+KINDS: Final[tuple[Kind, ...]] = get_args(Kind)
+SIDES: Final[tuple[Side, ...]] = get_args(Side)
+SOURCES: Final[tuple[Source, ...]] = get_args(Source)
+
+LABEL_COLUMNS: Final = (
+    "revision",
+    "log_sha256",
+    "t_ns",
+    "scan_index",
+    "t_start_ns",
+    "t_end_ns",
+    "kind",
+    "pipe_angle_rad",
+    "side",
+    "confidence",
+    "annotator",
+    "label_set",
+    "source",
+    "created_at",
+    "note",
+    "reason",
+)
+"""Columns of :meth:`LabelStore.labels`, in order."""
+
+HISTORY_COLUMNS: Final = (
+    "revision",
+    "supersedes",
+    "retracted",
+    *LABEL_COLUMNS[1:],
+    "tool",
+    "tool_version",
+)
+"""Columns of :meth:`LabelStore.history`, in order."""
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+_INT_COLUMNS: Final = ("t_ns", "scan_index", "t_start_ns", "t_end_ns", "supersedes")
+_FLOAT_COLUMNS: Final = ("pipe_angle_rad", "confidence")
+_ANGLE_LIMIT: Final = math.pi + 1e-9
+
+
+def default_annotator() -> str:
+    """The annotator name used when none is given: ``$USER`` (or ``$USERNAME``), else ``unknown``."""
+    return os.environ.get("USER") or os.environ.get("USERNAME") or "unknown"
+
+
+def now_iso() -> str:
+    """The current UTC time in ISO 8601 with microseconds and a ``Z``."""
+    return datetime.now(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def side_of(angle_rad: float) -> Side:
+    """The side of the sonar axis of an angle: > 0 right (starboard), < 0 left, 0 center."""
+    if angle_rad > 0:
+        return "right"
+    if angle_rad < 0:
+        return "left"
+    return "center"
+
+
+@dataclass(frozen=True, slots=True)
+class Revision:
+    """One revision of a label, checked and normalized, as it is stored.
+
+    Attributes mirror the ``annotations`` table; ``kind`` is None for a retraction.
+    """
+
+    log_sha256: str
+    label_set: str
+    t_ns: int
+    kind: Kind | None
+    pipe_angle_rad: float | None
+    side: Side | None
+    confidence: float | None
+    annotator: str
+    source: Source
+    note: str | None
+    reason: str | None
+    scan_index: int | None = None
+    t_start_ns: int | None = None
+    t_end_ns: int | None = None
+    retracted: bool = False
+    created_at: str | None = None
+    tool: str = "sonarlab"
+    tool_version: str = __version__
+
+
+def _text(name: str, value: object, *, required: bool) -> str | None:
+    if value is None:
+        if required:
+            raise LabelStoreError(f"{name} is required")
+        return None
+    if not isinstance(value, str):
+        raise LabelStoreError(f"{name} must be text, got {value!r}")
+    value = value.strip()
+    if not value:
+        if required:
+            raise LabelStoreError(f"{name} must not be empty")
+        return None
+    return value
+
+
+def _integer(name: str, value: object) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not hasattr(value, "__index__"):
+        raise LabelStoreError(f"{name} must be an integer, got {value!r}")
+    result = int(value)
+    if not -(2**63) <= result < 2**63:
+        raise LabelStoreError(f"{name} = {result} does not fit in 64 bits")
+    return result
+
+
+def _real(name: str, value: object) -> float | None:
+    if value is None:
+        return None
+    try:
+        result = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as err:
+        raise LabelStoreError(f"{name} must be a number, got {value!r}") from err
+    if math.isnan(result):
+        return None
+    if not math.isfinite(result):
+        raise LabelStoreError(f"{name} must be finite, got {value!r}")
+    return result
+
+
+def check_revision(
+    log_sha256: object,
+    t_ns: object,
+    *,
+    kind: object = None,
+    pipe_angle_rad: object = None,
+    side: object = None,
+    annotator: object = None,
+    label_set: object = "default",
+    source: object = "manual",
+    confidence: object = None,
+    note: object = None,
+    scan_index: object = None,
+    t_start_ns: object = None,
+    t_end_ns: object = None,
+    reason: object = None,
+) -> Revision:
+    """Check and normalize what :meth:`LabelStore.add` is given.
+
+    The kind is inferred when not given: ``pipe_angle`` with an angle, ``side_only`` with a side.
+    A ``pipe_angle`` label without a side takes it from the angle's sign. Empty notes and reasons
+    are None.
+
+    Raises:
+        LabelStoreError: a value is malformed or the values contradict each other.
+    """
+    sha = _text("log_sha256", log_sha256, required=True)
+    assert sha is not None
+    sha = sha.lower()
+    if not _SHA256.fullmatch(sha):
+        raise LabelStoreError(
+            f"log_sha256 must be 64 hexadecimal digits, got {log_sha256!r}",
+            hint="use log.sha256() or the sha256 that `sonarlab info` prints",
+        )
+    t = _integer("t_ns", t_ns)
+    if t is None:
+        raise LabelStoreError("t_ns is required")
+    angle = _real("pipe_angle_rad", pipe_angle_rad)
+    side_text = _text("side", side, required=False)
+    if side_text is not None:
+        side_text = side_text.lower()
+        if side_text not in SIDES:
+            raise LabelStoreError(f"side must be one of {', '.join(SIDES)}, got {side!r}")
+    kind_text = _text("kind", kind, required=False)
+    if kind_text is None:
+        if angle is not None:
+            kind_text = "pipe_angle"
+        elif side_text is not None:
+            kind_text = "side_only"
+        else:
+            raise LabelStoreError(
+                "a label needs a kind, a pipe angle or a side",
+                hint="give pipe_angle_rad, side, or kind='absent' or 'unusable'",
+            )
+    if kind_text not in KINDS:
+        raise LabelStoreError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
+    if kind_text == "pipe_angle":
+        if angle is None:
+            raise LabelStoreError("a pipe_angle label needs pipe_angle_rad")
+        if abs(angle) > _ANGLE_LIMIT:
+            raise LabelStoreError(
+                f"pipe_angle_rad = {angle!r} lies outside [-pi, pi]",
+                hint="give the angle in radians in the scan convention (0 = sonar axis, + = starboard)",
+            )
+        from_sign = side_of(angle)
+        if side_text is None:
+            side_text = from_sign
+        elif "center" not in (side_text, from_sign) and side_text != from_sign:
+            raise LabelStoreError(
+                f"side {side_text!r} contradicts pipe_angle_rad = {angle!r} "
+                "(positive angles are to starboard, the right)"
+            )
+    elif angle is not None:
+        raise LabelStoreError(f"a {kind_text} label takes no pipe angle, got pipe_angle_rad = {angle!r}")
+    if kind_text == "side_only" and side_text is None:
+        raise LabelStoreError("a side_only label needs a side (left, right or center)")
+    if kind_text in ("absent", "unusable") and side_text is not None:
+        raise LabelStoreError(f"an {kind_text} label takes no side, got {side_text!r}")
+    conf = _real("confidence", confidence)
+    if conf is not None and not 0.0 <= conf <= 1.0:
+        raise LabelStoreError(f"confidence must lie in [0, 1], got {confidence!r}")
+    who = _text("annotator", default_annotator() if annotator is None else annotator, required=True)
+    group = _text("label_set", label_set, required=True)
+    src = _text("source", source, required=True)
+    if src not in SOURCES:
+        raise LabelStoreError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
+    start = _integer("t_start_ns", t_start_ns)
+    end = _integer("t_end_ns", t_end_ns)
+    if (start is None) != (end is None):
+        raise LabelStoreError("give both t_start_ns and t_end_ns, or neither")
+    if start is not None and end is not None and not start <= t <= end:
+        raise LabelStoreError(f"t_ns = {t} lies outside its scan's bounds [{start}, {end}]")
+    index = _integer("scan_index", scan_index)
+    if index is not None and index < 0:
+        raise LabelStoreError(f"scan_index must not be negative, got {index}")
+    assert who is not None
+    assert group is not None
+    return Revision(
+        log_sha256=sha,
+        label_set=group,
+        t_ns=t,
+        kind=kind_text,
+        pipe_angle_rad=angle,
+        side=side_text,
+        confidence=conf,
+        annotator=who,
+        source=src,
+        note=_text("note", note, required=False),
+        reason=_text("reason", reason, required=False),
+        scan_index=index,
+        t_start_ns=start,
+        t_end_ns=end,
+    )
+
+
+_REVISION_FIELDS: Final = tuple(f.name for f in fields(Revision))
+
+
+class LabelStore:
+    """Labels of many logs, annotators and campaigns in one SQLite file; never loses one.
+
+    Use it as a context manager; every write is a short transaction of its own unless it runs
+    inside :meth:`atomic`. See the module docstring for how revisions form chains.
+
+    Args:
+        path: The store's file; created (with its schema) when it does not exist.
+        timeout_s: How long a write waits for another process's transaction to finish.
+
+    Raises:
+        LabelStoreError: the file is not a label store, is damaged, or was written by a newer
+            sonarlab.
+
+    Example:
+        >>> with LabelStore("labels.db") as store:  # doctest: +SKIP
+        ...     store.add(log.sha256(), t_ns, pipe_angle_rad=0.12)
+        ...     table = store.labels(log.sha256())
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, timeout_s: float = 30.0) -> None:
+        self.path = Path(path)
+        if self.path.is_dir():
+            raise LabelStoreError("the label store path is a folder", path=self.path, hint="give a file name")
+        self._depth = 0
+        try:
+            conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
+        except sqlite3.Error as err:
+            raise LabelStoreError(
+                f"cannot open the label store ({err})", path=self.path, hint="check that its folder exists"
+            ) from err
+        self._conn = conn
+        try:
+            conn.row_factory = sqlite3.Row
+            conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
+            conn.execute("PRAGMA foreign_keys = ON")
+            conn.execute("PRAGMA journal_mode = WAL")
+            # A committed label must survive a crash of the machine, not only of the process.
+            conn.execute("PRAGMA synchronous = FULL")
+            self.schema_version = migrate(conn, str(self.path))
+        except sqlite3.DatabaseError as err:
+            conn.close()
+            raise LabelStoreError(
+                f"cannot read the label store ({err})",
+                path=self.path,
+                hint="check that the file is a sonarlab label store",
+            ) from err
+        except BaseException:
+            conn.close()
+            raise
+
+    # -- lifetime ------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Close the store's connection (what is committed stays)."""
+        self._conn.close()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"<LabelStore {str(self.path)!r}>"
+
+    @contextmanager
+    def atomic(self) -> Iterator[None]:
+        """Run a block of reads and writes as one transaction (nested blocks are savepoints).
+
+        The outermost block takes the write lock at once (``BEGIN IMMEDIATE``), waiting up to the
+        store's timeout for other writers; an exception rolls the block back and propagates.
+        Keep blocks short: other processes cannot write meanwhile.
+        """
+        conn = self._conn
+        depth = self._depth
+        with self._translate():
+            conn.execute("BEGIN IMMEDIATE" if depth == 0 else f"SAVEPOINT sp{depth}")
+        self._depth = depth + 1
+        try:
+            yield
+        except BaseException:
+            self._depth = depth
+            if depth == 0:
+                conn.execute("ROLLBACK")
+            else:
+                conn.execute(f"ROLLBACK TO sp{depth}")
+                conn.execute(f"RELEASE sp{depth}")
+            raise
+        self._depth = depth
+        with self._translate():
+            conn.execute("COMMIT" if depth == 0 else f"RELEASE sp{depth}")
+
+    @contextmanager
+    def _translate(self) -> Iterator[None]:
+        try:
+            yield
+        except sqlite3.Error as err:
+            raise LabelStoreError(
+                f"the label store refused the operation ({err})",
+                path=self.path,
+                hint="if another program holds the store, retry when it is done",
+            ) from err
+
+    # -- logs ------------------------------------------------------------------------------------
+
+    def _ensure_log(self, sha256: str) -> None:
+        self._conn.execute(
+            "INSERT OR IGNORE INTO logs (sha256, first_seen_at) VALUES (?, ?)", (sha256, now_iso())
+        )
+
+    def register_log(self, log: Log | LogInfo) -> str:
+        """Record a log's metadata: size, format, topic and the first path it was seen at.
+
+        Facts already recorded are kept (the first path stays the first); unknown ones are filled
+        in. Reads no pings: the log's bytes are hashed, once.
+
+        Args:
+            log: An opened log (from :func:`sonarlab.open_log`) or its :class:`~sonarlab.LogInfo`.
+
+        Returns:
+            The log's SHA-256.
+        """
+        from sonarlab.types import LogInfo  # noqa: PLC0415 - cheap, but keeps the import graph flat
+
+        if isinstance(log, LogInfo):
+            sha, size, fmt, where = log.sha256, log.size_bytes, log.format, log.path
+            topic = log.topics[0].name if len(log.topics) == 1 else None
+        else:
+            sha, fmt, topic, where = log.sha256(), log.format, log.topic, str(log.path)
+            size = (
+                log.path.stat().st_size
+                if log.path.is_file()
+                else sum(p.stat().st_size for p in log.path.rglob("*") if p.is_file())
+            )
+        with self.atomic():
+            self._conn.execute(
+                "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
+                "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (sha256) DO UPDATE SET "
+                "size_bytes = coalesce(size_bytes, excluded.size_bytes), "
+                "format = coalesce(format, excluded.format), "
+                "topic = coalesce(topic, excluded.topic), "
+                "first_path = coalesce(first_path, excluded.first_path)",
+                (sha, size, fmt, topic, str(Path(where).resolve()), now_iso()),
+            )
+        return sha
+
+    def logs(self) -> pd.DataFrame:
+        """The logs the store knows, one row each, in the order they were first seen.
+
+        Columns: ``sha256``, ``size_bytes``, ``format``, ``topic``, ``first_path``,
+        ``first_seen_at``.
+        """
+        import pandas as pd  # noqa: PLC0415
+
+        rows = self._conn.execute(
+            "SELECT sha256, size_bytes, format, topic, first_path, first_seen_at FROM logs "
+            "ORDER BY first_seen_at, sha256"
+        ).fetchall()
+        columns = ["sha256", "size_bytes", "format", "topic", "first_path", "first_seen_at"]
+        frame = pd.DataFrame([tuple(r) for r in rows], columns=columns, dtype=object)
+        frame["size_bytes"] = pd.array(frame["size_bytes"].tolist(), dtype="Int64")
+        return frame
+
+    def known_log(self, sha256: str) -> bool:
+        """Whether the store has seen the log with this SHA-256."""
+        row = self._conn.execute("SELECT 1 FROM logs WHERE sha256 = ?", (sha256,)).fetchone()
+        return row is not None
+
+    # -- writing ---------------------------------------------------------------------------------
+
+    def add(
+        self,
+        log_sha256: str,
+        t_ns: int,
+        *,
+        kind: Kind | None = None,
+        pipe_angle_rad: float | None = None,
+        side: Side | None = None,
+        annotator: str | None = None,
+        label_set: str = "default",
+        source: Source = "manual",
+        confidence: float | None = None,
+        note: str | None = None,
+        scan_index: int | None = None,
+        t_start_ns: int | None = None,
+        t_end_ns: int | None = None,
+        reason: str | None = None,
+    ) -> int:
+        """Label the scan of a log that holds ``t_ns``; the new revision supersedes its current one.
+
+        Args:
+            log_sha256: The log's SHA-256 (hex); a log seen for the first time is registered.
+            t_ns: A time inside the scan (ns since the Unix epoch).
+            kind: ``pipe_angle``, ``side_only``, ``absent`` or ``unusable``; inferred from
+                ``pipe_angle_rad`` or ``side`` when None.
+            pipe_angle_rad: The pipe centre's angle in the scan plane, radians in [-pi, pi],
+                sonar-axis convention (0 = sonar axis, positive = starboard).
+            side: ``left``, ``right`` or ``center``; for a ``pipe_angle`` label, taken from the
+                angle's sign when None (> 0 right, < 0 left, 0 center).
+            annotator: Who labelled it; default ``$USER`` or ``unknown``.
+            label_set: The campaign or annotator pass the label belongs to.
+            source: ``manual``, ``import``, ``simulator`` or ``model``.
+            confidence: The annotator's confidence in [0, 1].
+            note: Free text.
+            scan_index: The scan's index as seen when labelling (for display only).
+            t_start_ns: First ping time of the scan as seen when labelling.
+            t_end_ns: Last ping time of the scan as seen when labelling.
+            reason: Why a scan is ``unusable`` (or any label's justification).
+
+        Returns:
+            The new revision's id.
+
+        Raises:
+            LabelStoreError: a value is malformed or contradicts another, or ``t_ns`` matches
+                the chains of two different scans.
+        """
+        revision = check_revision(
+            log_sha256,
+            t_ns,
+            kind=kind,
+            pipe_angle_rad=pipe_angle_rad,
+            side=side,
+            annotator=annotator,
+            label_set=label_set,
+            source=source,
+            confidence=confidence,
+            note=note,
+            scan_index=scan_index,
+            t_start_ns=t_start_ns,
+            t_end_ns=t_end_ns,
+            reason=reason,
+        )
+        with self.atomic():
+            return self._append(revision)
+
+    def retract(
+        self,
+        log_sha256: str,
+        t_ns: int,
+        *,
+        label_set: str = "default",
+        annotator: str | None = None,
+        note: str | None = None,
+    ) -> int:
+        """Withdraw the current label of the scan holding ``t_ns``: the scan becomes unlabelled.
+
+        The retraction is a revision of its own; the label stays in the history, and a later
+        :meth:`add` labels the scan again.
+
+        Returns:
+            The retraction's revision id.
+
+        Raises:
+            LabelStoreError: the scan has no current label in ``label_set``.
+        """
+        probe = check_revision(log_sha256, t_ns, kind="absent", annotator=annotator, label_set=label_set)
+        with self.atomic():
+            head = self._head(probe.log_sha256, probe.label_set, probe.t_ns, None, None)
+            if head is None or head["retracted"]:
+                raise LabelStoreError(
+                    f"no current label at t_ns = {probe.t_ns} in label set {probe.label_set!r} of log "
+                    f"{probe.log_sha256[:12]}",
+                    hint="see `sonarlab label list` for the labelled scans",
+                )
+            retraction = Revision(
+                log_sha256=probe.log_sha256,
+                label_set=probe.label_set,
+                t_ns=int(head["t_ns"]),
+                kind=None,
+                pipe_angle_rad=None,
+                side=None,
+                confidence=None,
+                annotator=probe.annotator,
+                source="manual",
+                note=_text("note", note, required=False),
+                reason=None,
+                scan_index=head["scan_index"],
+                t_start_ns=head["t_start_ns"],
+                t_end_ns=head["t_end_ns"],
+                retracted=True,
+            )
+            return self._insert(retraction, supersedes=int(head["id"]))
+
+    def _append(self, revision: Revision) -> int:
+        """Insert a revision at the head of its scan's chain (call inside :meth:`atomic`)."""
+        self._ensure_log(revision.log_sha256)
+        head = self._head(
+            revision.log_sha256, revision.label_set, revision.t_ns, revision.t_start_ns, revision.t_end_ns
+        )
+        if head is None:
+            return self._insert(revision, supersedes=None)
+        if revision.t_start_ns is None and head["t_start_ns"] is not None:
+            revision = _replace(
+                revision,
+                scan_index=head["scan_index"] if revision.scan_index is None else revision.scan_index,
+                t_start_ns=head["t_start_ns"],
+                t_end_ns=head["t_end_ns"],
+            )
+        return self._insert(revision, supersedes=int(head["id"]))
+
+    def _head(
+        self, sha256: str, label_set: str, t_ns: int, t_start_ns: int | None, t_end_ns: int | None
+    ) -> sqlite3.Row | None:
+        """The head of the chain a revision at ``t_ns`` joins (see the module docstring)."""
+        heads = (
+            "SELECT * FROM annotations AS a WHERE a.log_sha256 = ? AND a.label_set = ? "
+            "AND NOT EXISTS (SELECT 1 FROM annotations AS b WHERE b.supersedes = a.id) "
+        )
+        rows = self._conn.execute(
+            heads + "AND ((a.t_start_ns IS NOT NULL AND ? BETWEEN a.t_start_ns AND a.t_end_ns) "
+            "OR (a.t_start_ns IS NULL AND a.t_ns = ?)) ORDER BY a.id",
+            (sha256, label_set, t_ns, t_ns),
+        ).fetchall()
+        if not rows and t_start_ns is not None:
+            rows = self._conn.execute(
+                heads + "AND a.t_ns BETWEEN ? AND ? ORDER BY a.id", (sha256, label_set, t_start_ns, t_end_ns)
+            ).fetchall()
+        if len(rows) > 1:
+            ids = ", ".join(str(r["id"]) for r in rows)
+            raise LabelStoreError(
+                f"t_ns = {t_ns} matches the labels of {len(rows)} different scans (revisions {ids}) "
+                f"in label set {label_set!r}",
+                hint="give a t_ns inside one scan only, or label into another label set",
+            )
+        return rows[0] if rows else None
+
+    def _insert(self, revision: Revision, *, supersedes: int | None) -> int:
+        values = [getattr(revision, name) for name in _REVISION_FIELDS]
+        row = dict(zip(_REVISION_FIELDS, values, strict=True))
+        row["retracted"] = int(revision.retracted)
+        if row["created_at"] is None:
+            row["created_at"] = now_iso()
+        row["supersedes"] = supersedes
+        names = list(row)
+        cursor = self._conn.execute(
+            # The column names are the dataclass's own fields; every value is bound with ?.
+            f"INSERT INTO annotations ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})",  # noqa: S608
+            [row[n] for n in names],
+        )
+        assert cursor.lastrowid is not None
+        return int(cursor.lastrowid)
+
+    # -- reading ---------------------------------------------------------------------------------
+
+    def _rows(self, where: str, params: Sequence[object]) -> list[dict[str, Any]]:
+        # ``where`` is built here from fixed text; values are bound with ?.
+        query = f"SELECT * FROM annotations AS a WHERE {where} ORDER BY a.id"  # noqa: S608
+        rows = self._conn.execute(query, params)
+        return [dict(r) for r in rows]
+
+    def labels(self, log_sha256: str | None, label_set: str | None = None) -> pd.DataFrame:
+        """The current labels of a log, one row per labelled scan and label set.
+
+        Args:
+            log_sha256: The log's SHA-256; None for every log in the store.
+            label_set: Only this label set; None for all of them (see the ``label_set`` column).
+
+        Returns:
+            A frame with the columns of :data:`LABEL_COLUMNS`: ``revision`` (int64),
+            ``log_sha256``, ``t_ns`` (int64), ``scan_index``, ``t_start_ns``, ``t_end_ns``
+            (nullable Int64), ``kind``, ``pipe_angle_rad`` (float, NaN when none), ``side`` (None
+            when none), ``confidence`` (float, NaN when none), ``annotator``, ``label_set``,
+            ``source``, ``created_at`` (ISO 8601 UTC text), ``note``, ``reason``; sorted by log,
+            label set and time. Retracted scans have no row.
+        """
+        where = "a.retracted = 0 AND NOT EXISTS (SELECT 1 FROM annotations AS b WHERE b.supersedes = a.id)"
+        params: list[object] = []
+        if log_sha256 is not None:
+            where += " AND a.log_sha256 = ?"
+            params.append(log_sha256.lower())
+        if label_set is not None:
+            where += " AND a.label_set = ?"
+            params.append(label_set)
+        rows = self._rows(where, params)
+        rows.sort(key=lambda r: (r["log_sha256"], r["label_set"], r["t_ns"], r["id"]))
+        return _frame(rows, LABEL_COLUMNS)
+
+    def label_sets(self, log_sha256: str | None = None) -> list[str]:
+        """Names of the label sets that hold any revision (of one log, or of all), sorted."""
+        if log_sha256 is None:
+            cursor = self._conn.execute("SELECT DISTINCT label_set FROM annotations")
+        else:
+            cursor = self._conn.execute(
+                "SELECT DISTINCT label_set FROM annotations WHERE log_sha256 = ?", (log_sha256.lower(),)
+            )
+        return sorted(str(r[0]) for r in cursor)
+
+    def history(self, log_sha256: str, t_ns: int, label_set: str | None = None) -> pd.DataFrame:
+        """Every revision of the chains of the scan holding ``t_ns``, oldest first.
+
+        A chain belongs to the scan when any of its revisions matches ``t_ns`` (its stored bounds
+        contain it, or, without bounds, its ``t_ns`` equals it).
+
+        Returns:
+            A frame with the columns of :data:`HISTORY_COLUMNS`: those of :meth:`labels` plus
+            ``supersedes`` (nullable Int64), ``retracted`` (bool), ``tool``, ``tool_version``;
+            sorted by label set, then revision.
+        """
+        where = "a.log_sha256 = ?"
+        params: list[object] = [log_sha256.lower()]
+        if label_set is not None:
+            where += " AND a.label_set = ?"
+            params.append(label_set)
+        rows = self._rows(where, params)
+        chain_of = chains(rows)
+        wanted = {
+            chain_of[r["id"]]
+            for r in rows
+            if (r["t_start_ns"] is not None and r["t_start_ns"] <= t_ns <= r["t_end_ns"])
+            or (r["t_start_ns"] is None and r["t_ns"] == t_ns)
+        }
+        picked = [r for r in rows if chain_of[r["id"]] in wanted]
+        picked.sort(key=lambda r: (r["label_set"], r["id"]))
+        return _frame(picked, HISTORY_COLUMNS)
+
+    def revisions(self) -> list[dict[str, Any]]:
+        """Every revision in the store, oldest first, as dicts of the ``annotations`` columns."""
+        return self._rows("1", ())
+
+    # -- import and export -----------------------------------------------------------------------
+
+    def import_csv(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        log: Log | None = None,
+        label_set: str | None = None,
+        skip_bad: bool = False,
+        annotator: str | None = None,
+    ) -> ImportReport:
+        """Import labels from a CSV file: one row per scan, or a whole history from :meth:`export_csv`.
+
+        See :func:`sonarlab.labels.transfer.import_csv` for the format and the checks.
+        """
+        from sonarlab.labels.transfer import import_csv  # noqa: PLC0415
+
+        return import_csv(self, path, log=log, label_set=label_set, skip_bad=skip_bad, annotator=annotator)
+
+    def export_csv(self, path: str | os.PathLike[str]) -> int:
+        """Write every revision and the logs' metadata to CSV, losslessly; returns the rows written."""
+        from sonarlab.labels.transfer import export_csv  # noqa: PLC0415
+
+        return export_csv(self, path)
+
+    def import_json(self, path: str | os.PathLike[str]) -> ImportReport:
+        """Import a history written by :meth:`export_json` (logs, revisions and their links)."""
+        from sonarlab.labels.transfer import import_json  # noqa: PLC0415
+
+        return import_json(self, path)
+
+    def export_json(self, path: str | os.PathLike[str]) -> int:
+        """Write the logs and every revision to JSON, losslessly; returns the revisions written."""
+        from sonarlab.labels.transfer import export_json  # noqa: PLC0415
+
+        return export_json(self, path)
+
+
+def _replace(revision: Revision, **changes: object) -> Revision:
+    from dataclasses import replace  # noqa: PLC0415
+
+    return replace(revision, **changes)  # type: ignore[arg-type]
+
+
+def chains(rows: Sequence[Mapping[str, Any]]) -> dict[int, int]:
+    """Map each revision id to the id of its chain's first revision (links by ``supersedes``)."""
+    root: dict[int, int] = {}
+    for r in sorted(rows, key=lambda r: int(r["id"])):
+        parent = r["supersedes"]
+        root[int(r["id"])] = root.get(int(parent), int(parent)) if parent is not None else int(r["id"])
+    return root
+
+
+def _frame(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> pd.DataFrame:
+    """Revisions as a frame with the dtypes the store promises."""
+    import numpy as np  # noqa: PLC0415
+    import pandas as pd  # noqa: PLC0415
+
+    data: dict[str, Any] = {}
+    for name in columns:
+        key = "id" if name == "revision" else name
+        values = [r[key] for r in rows]
+        if name in ("revision", "t_ns"):
+            data[name] = np.array(values, dtype=np.int64)
+        elif name in _INT_COLUMNS:
+            data[name] = pd.array(values, dtype="Int64")
+        elif name in _FLOAT_COLUMNS:
+            data[name] = np.array([math.nan if v is None else v for v in values], dtype=np.float64)
+        elif name == "retracted":
+            data[name] = np.array([bool(v) for v in values], dtype=bool)
+        else:
+            data[name] = pd.Series(values, dtype=object)
+    frame = pd.DataFrame(data, columns=list(columns))
+    if "side" in data and "kind" in data:
+        # Stores of schema 1 may hold pipe_angle labels without a side: fill it from the sign.
+        missing = frame["side"].isna() & (frame["kind"] == "pipe_angle")
+        if missing.any():
+            frame.loc[missing, "side"] = [side_of(a) for a in frame.loc[missing, "pipe_angle_rad"]]
+    return frame
