@@ -1,3 +1,584 @@
-"""The `sonarlab evaluate, plot and report` command(s); registered on :data:`sonarlab.cli.main` on import."""
+"""The ``sonarlab evaluate``, ``sonarlab plot`` and ``sonarlab report`` commands.
+
+They are registered on :data:`sonarlab.cli.main` when this module is imported (at the bottom of
+:mod:`sonarlab.cli`).
+"""
+
+# ruff: noqa: D301 - click needs a real \b before unwrapped paragraphs, as in sonarlab/cli.py
 
 from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import click
+
+from sonarlab.cli import _log_options, _open, main
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+    from sonarlab.criterion import BottomModel, CriterionOptions
+    from sonarlab.io.base import Log
+    from sonarlab.types import Scan
+
+__all__: list[str] = []
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
+
+
+def _file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _radians(deg: float | None) -> float | None:
+    return None if deg is None else math.radians(deg)
+
+
+def _bottom_option(required: bool) -> Callable[[F], F]:
+    return click.option(
+        "--bottom",
+        "model_file",
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        required=required,
+        help="Bottom model from `sonarlab bottom fit`.",
+    )
+
+
+def _labels_option(required: bool) -> Callable[[F], F]:
+    return click.option(
+        "--labels",
+        "labels_file",
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        required=required,
+        help="Label store (SQLite file from `sonarlab label`).",
+    )
+
+
+_label_set_option = click.option(
+    "--label-set", help="Label set to use (needed when the store holds several for the log)."
+)
+_half_angle_option = click.option(
+    "--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees."
+)
+_dead_band_option = click.option(
+    "--dead-band",
+    type=float,
+    default=0.0,
+    show_default=True,
+    metavar="DEG",
+    help="Pipe angles within this many degrees of the sonar axis give no side and are not evaluated.",
+)
+_output_figure = click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Figure file: .png, .svg or .pdf.",
+)
+_scan_option = click.option(
+    "--scan",
+    "scan_index",
+    type=int,
+    required=True,
+    help="Index of the scan (as `sonarlab scans` lists them).",
+)
+
+
+def _check_figure_path(output: Path) -> None:
+    if output.suffix.lower() not in FIGURE_SUFFIXES:
+        raise click.ClickException(f"{output}: write the figure as .png, .svg or .pdf")
+
+
+def _save(fig: Figure, output: Path) -> None:
+    fig.savefig(output, dpi=150)
+    click.echo(f"wrote {output}")
+
+
+def _labels_of(labels_file: Path, log_sha256: str) -> pd.DataFrame:
+    from sonarlab.labels import LabelStore  # noqa: PLC0415
+
+    with LabelStore(labels_file) as store:
+        return store.labels(log_sha256)
+
+
+def _replay(
+    ctx: click.Context, opened: Log, model: BottomModel, half_angle: float | None, options: CriterionOptions
+) -> pd.DataFrame:
+    from sonarlab.replay import replay  # noqa: PLC0415
+
+    return replay(
+        opened,
+        model,
+        half_angle_rad=_radians(half_angle),
+        options=options,
+        progress=not ctx.obj["quiet"],
+    )
+
+
+def _find_scan(opened: Log, index: int, half_angle: float | None) -> Scan:
+    from sonarlab.scans import assemble_scans  # noqa: PLC0415
+
+    last = -1
+    for found in assemble_scans(opened.pings(), _radians(half_angle)):
+        last = found.index
+        if found.index == index:
+            return found
+        if found.index > index:
+            break
+    raise click.ClickException(
+        f"{opened.path}: no scan {index}; the log's scans are 0..{last} (see `sonarlab scans`)"
+    )
+
+
+def _options_with(model: BottomModel, divergence: str | None) -> CriterionOptions:
+    from dataclasses import replace  # noqa: PLC0415
+
+    return model.options if divergence is None else replace(model.options, divergence=divergence)  # type: ignore[arg-type]
+
+
+_DIVERGENCE_CHOICE = click.Choice(["kl", "symmetric_kl", "js", "hellinger", "chi2"])
+
+
+def _percent(value: float) -> str:
+    return "-" if not math.isfinite(value) else f"{100 * value:.1f}%"
+
+
+def _angle_table(by_angle: pd.DataFrame) -> str:
+    shown = by_angle.assign(
+        agreement=[_percent(v) for v in by_angle["agreement"]],
+        interval=[
+            "-" if not math.isfinite(lo) else f"[{_percent(lo)}, {_percent(hi)}]"
+            for lo, hi in zip(by_angle["ci_low"], by_angle["ci_high"], strict=True)
+        ],
+    )[["bin", "n_evaluated", "n_correct", "agreement", "interval"]]
+    return str(shown.to_string(index=False))
+
+
+@main.command("evaluate")
+@click.argument("log", type=click.Path(path_type=Path))
+@_labels_option(True)
+@_label_set_option
+@_bottom_option(True)
+@_half_angle_option
+@_dead_band_option
+@click.option("--divergence", type=_DIVERGENCE_CHOICE, help="D in eps (default: the model's, kl).")
+@click.option("--compare", is_flag=True, help="Also evaluate every divergence and print them side by side.")
+@click.option(
+    "--json", "json_file", type=click.Path(dir_okay=False, path_type=Path), help="Write the metrics as JSON."
+)
+@click.option(
+    "--csv",
+    "csv_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the per-scan table as CSV.",
+)
+@_log_options
+@click.pass_context
+def evaluate_cmd(
+    ctx: click.Context,
+    /,
+    log: Path,
+    labels_file: Path,
+    label_set: str | None,
+    model_file: Path,
+    half_angle: float | None,
+    dead_band: float,
+    divergence: str | None,
+    compare: bool,
+    json_file: Path | None,
+    csv_file: Path | None,
+    **options: Any,
+) -> None:
+    """Compare the sign of eps with the labelled pipe side (the paper's sea-trial statistics).
+
+    Replays the criterion over LOG, joins each scan with its label in the store, and prints the
+    correct-sign count with a Wilson 95% interval and the agreement by |pipe angle|. eps > 0
+    should go with a pipe to starboard (right), eps < 0 with one to port (left).
+
+    \b
+    Example:
+      sonarlab evaluate dive.mcap --labels labels.db --bottom bottom.json --json metrics.json
+      sonarlab evaluate dive.mcap --labels labels.db --label-set alice --bottom bottom.json --compare
+    """
+    from sonarlab import __version__  # noqa: PLC0415
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.evaluate import compare as compare_runs  # noqa: PLC0415
+    from sonarlab.evaluate import evaluate  # noqa: PLC0415
+
+    model = BottomModel.load(model_file)
+    opts = _options_with(model, divergence)
+    opened = _open(ctx, log, **options)
+    sha = opened.sha256()
+    labels = _labels_of(labels_file, sha)
+    results = _replay(ctx, opened, model, half_angle, opts)
+    dead_band_rad = math.radians(dead_band)
+    ev = evaluate(results, labels, label_set=label_set, dead_band_rad=dead_band_rad)
+    click.echo(ev.headline())
+    click.echo(
+        f"{ev.n_scans} scans, {ev.n_labelled} labelled, {ev.n_evaluated} evaluable; "
+        f"Spearman(eps, pipe angle) = {'-' if math.isnan(ev.spearman) else f'{ev.spearman:+.2f}'}"
+    )
+    reasons = {k: v for k, v in ev.reasons().items() if k != "evaluated"}
+    if reasons:
+        click.echo("not evaluated: " + ", ".join(f"{v} {k}" for k, v in reasons.items()))
+    if len(ev.unmatched):
+        click.echo(f"{len(ev.unmatched)} labels match no scan")
+    click.echo("")
+    click.echo(_angle_table(ev.by_angle))
+    side_by_side = None
+    if compare:
+        from dataclasses import replace  # noqa: PLC0415
+
+        from sonarlab.criterion import DIVERGENCES  # noqa: PLC0415
+
+        runs: dict[str, pd.DataFrame] = {opts.divergence: results}
+        for d in DIVERGENCES:
+            if d != opts.divergence:
+                runs[d] = _replay(ctx, opened, model, half_angle, replace(opts, divergence=d))
+        side_by_side = compare_runs(runs, labels, label_set=label_set, dead_band_rad=dead_band_rad)
+        click.echo("")
+        shown = side_by_side.assign(
+            agreement=[_percent(v) for v in side_by_side["agreement"]],
+            interval=[
+                "-" if not math.isfinite(lo) else f"[{_percent(lo)}, {_percent(hi)}]"
+                for lo, hi in zip(side_by_side["ci_low"], side_by_side["ci_high"], strict=True)
+            ],
+            spearman=[f"{v:+.2f}" if math.isfinite(v) else "-" for v in side_by_side["spearman"]],
+        )[["name", "n_evaluated", "n_correct", "agreement", "interval", "spearman"]]
+        click.echo(shown.rename(columns={"name": "divergence"}).to_string(index=False))
+    if json_file is not None:
+        data = ev.to_dict()
+        data["provenance"] = {
+            "sonarlab_version": __version__,
+            "log": str(log),
+            "log_sha256": sha,
+            "bottom_model": str(model_file),
+            "bottom_model_sha256": _file_sha256(model_file),
+            "labels": str(labels_file),
+            "half_angle_deg": half_angle,
+            "dead_band_deg": dead_band,
+            "criterion": opts.to_dict(),
+        }
+        if side_by_side is not None:
+            data["divergences"] = [
+                {k: (v if not (isinstance(v, float) and math.isnan(v)) else None) for k, v in row.items()}
+                for row in side_by_side.to_dict(orient="records")
+            ]
+        json_file.write_text(json.dumps(data, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        click.echo(f"wrote {json_file}")
+    if csv_file is not None:
+        ev.joined.to_csv(csv_file, index=False)
+        click.echo(f"wrote {csv_file}")
+
+
+# -- plot -------------------------------------------------------------------------------------
+
+
+@main.group("plot")
+def plot() -> None:
+    """Draw the paper's figures from your own logs and labels, as .png, .svg or .pdf.
+
+    \b
+    Examples:
+      sonarlab plot eps-angle dive.mcap --labels labels.db --bottom bottom.json -o fig16.png
+      sonarlab plot scan dive.mcap --scan 12 --bottom bottom.json --labels labels.db -o scan12.png
+    """
+
+
+@plot.command("eps-angle")
+@click.argument("log", type=click.Path(path_type=Path))
+@_labels_option(True)
+@_label_set_option
+@_bottom_option(True)
+@_half_angle_option
+@_dead_band_option
+@click.option("--divergence", type=_DIVERGENCE_CHOICE, help="D in eps (default: the model's, kl).")
+@_output_figure
+@_log_options
+@click.pass_context
+def plot_eps_angle(
+    ctx: click.Context,
+    /,
+    log: Path,
+    labels_file: Path,
+    label_set: str | None,
+    model_file: Path,
+    half_angle: float | None,
+    dead_band: float,
+    divergence: str | None,
+    output: Path,
+    **options: Any,
+) -> None:
+    """Eps of every labelled scan against the pipe angle, wrong signs as + (paper Fig. 16).
+
+    \b
+    Example:
+      sonarlab plot eps-angle dive.mcap --labels labels.db --bottom bottom.json -o fig16.png
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.evaluate import evaluate  # noqa: PLC0415
+    from sonarlab.plot import eps_angle  # noqa: PLC0415
+
+    _check_figure_path(output)
+    model = BottomModel.load(model_file)
+    opened = _open(ctx, log, **options)
+    results = _replay(ctx, opened, model, half_angle, _options_with(model, divergence))
+    ev = evaluate(
+        results,
+        _labels_of(labels_file, opened.sha256()),
+        label_set=label_set,
+        dead_band_rad=math.radians(dead_band),
+    )
+    click.echo(ev.headline())
+    _save(eps_angle(ev), output)
+
+
+def _label_row(
+    labels_file: Path | None, opened: Log, found: Scan, label_set: str | None
+) -> dict[str, Any] | None:
+    if labels_file is None:
+        return None
+    labels = _labels_of(labels_file, opened.sha256())
+    if label_set is not None:
+        labels = labels[labels["label_set"] == label_set]
+    inside = labels[(labels["t_ns"] >= found.t_start_ns) & (labels["t_ns"] <= found.t_end_ns)]
+    if inside.empty:
+        return None
+    sets = sorted(set(inside["label_set"]))
+    if len(sets) > 1:
+        raise click.ClickException(
+            f"scan {found.index} has labels in {len(sets)} sets ({', '.join(sets)}); "
+            "choose one with --label-set"
+        )
+    return {str(k): v for k, v in inside.iloc[-1].to_dict().items()}
+
+
+@plot.command("scan")
+@click.argument("log", type=click.Path(path_type=Path))
+@_scan_option
+@_bottom_option(False)
+@_labels_option(False)
+@_label_set_option
+@_half_angle_option
+@click.option("--pipe-angle", type=float, metavar="DEG", help="Mark the pipe centre at this angle (degrees).")
+@_output_figure
+@_log_options
+@click.pass_context
+def plot_scan(
+    ctx: click.Context,
+    /,
+    log: Path,
+    scan_index: int,
+    model_file: Path | None,
+    labels_file: Path | None,
+    label_set: str | None,
+    half_angle: float | None,
+    pipe_angle: float | None,
+    output: Path,
+    **options: Any,
+) -> None:
+    """One scan as a fan with the sonar axis, the pipe centre and eps (paper Figs. 2 and 17).
+
+    With --bottom the title gives eps; with --labels (or --pipe-angle) the pipe centre is marked.
+
+    \b
+    Example:
+      sonarlab plot scan dive.mcap --scan 12 --bottom bottom.json --labels labels.db -o scan12.png
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.plot import scan as scan_figure  # noqa: PLC0415
+
+    _check_figure_path(output)
+    opened = _open(ctx, log, **options)
+    found = _find_scan(opened, scan_index, half_angle)
+    result = None if model_file is None else BottomModel.load(model_file).evaluate_scan(found)
+    label: float | dict[str, Any] | None = (
+        math.radians(pipe_angle)
+        if pipe_angle is not None
+        else _label_row(labels_file, opened, found, label_set)
+    )
+    _save(scan_figure(found, result=result, label=label), output)
+
+
+@plot.command("profiles")
+@click.argument("log", type=click.Path(path_type=Path))
+@_scan_option
+@click.option(
+    "--pipe-angle", type=float, metavar="DEG", help="Angle of the pipe centre (degrees, + = starboard)."
+)
+@_labels_option(False)
+@_label_set_option
+@_half_angle_option
+@click.option("-n", "n_profiles", type=int, default=3, show_default=True, help="Profiles per panel.")
+@_output_figure
+@_log_options
+@click.pass_context
+def plot_profiles(
+    ctx: click.Context,
+    /,
+    log: Path,
+    scan_index: int,
+    pipe_angle: float | None,
+    labels_file: Path | None,
+    label_set: str | None,
+    half_angle: float | None,
+    n_profiles: int,
+    output: Path,
+    **options: Any,
+) -> None:
+    """Example profiles from the pipe and from the seabed in one scan (paper Figs. 3 and 4).
+
+    The pipe centre comes from --pipe-angle or from the scan's label in --labels.
+
+    \b
+    Example:
+      sonarlab plot profiles dive.mcap --scan 12 --pipe-angle -4.5 -o profiles.png
+    """
+    from sonarlab.plot import profiles  # noqa: PLC0415
+
+    _check_figure_path(output)
+    opened = _open(ctx, log, **options)
+    found = _find_scan(opened, scan_index, half_angle)
+    if pipe_angle is not None:
+        angle = math.radians(pipe_angle)
+    else:
+        row = _label_row(labels_file, opened, found, label_set)
+        angle = math.nan if row is None else float(row.get("pipe_angle_rad", math.nan))
+        if not math.isfinite(angle):
+            raise click.ClickException(
+                f"scan {scan_index} has no labelled pipe angle; give --pipe-angle DEG or label it first"
+            )
+    _save(profiles(found, angle, n=n_profiles), output)
+
+
+@plot.command("hist")
+@click.argument("log", type=click.Path(path_type=Path))
+@_scan_option
+@_bottom_option(True)
+@_half_angle_option
+@_output_figure
+@_log_options
+@click.pass_context
+def plot_hist(
+    ctx: click.Context,
+    /,
+    log: Path,
+    scan_index: int,
+    model_file: Path,
+    half_angle: float | None,
+    output: Path,
+    **options: Any,
+) -> None:
+    """The symbol histograms v+ and v- of one scan beside the bottom distribution p1.
+
+    \b
+    Example:
+      sonarlab plot hist dive.mcap --scan 12 --bottom bottom.json -o hist12.svg
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.plot import hist  # noqa: PLC0415
+
+    _check_figure_path(output)
+    model = BottomModel.load(model_file)
+    opened = _open(ctx, log, **options)
+    _save(hist(model, _find_scan(opened, scan_index, half_angle)), output)
+
+
+@plot.command("series")
+@click.argument("log", type=click.Path(path_type=Path))
+@_bottom_option(True)
+@_labels_option(False)
+@_label_set_option
+@_half_angle_option
+@_dead_band_option
+@_output_figure
+@_log_options
+@click.pass_context
+def plot_series(
+    ctx: click.Context,
+    /,
+    log: Path,
+    model_file: Path,
+    labels_file: Path | None,
+    label_set: str | None,
+    half_angle: float | None,
+    dead_band: float,
+    output: Path,
+    **options: Any,
+) -> None:
+    """Eps of every scan over time, with the labels below it when --labels is given.
+
+    \b
+    Example:
+      sonarlab plot series dive.mcap --bottom bottom.json --labels labels.db -o eps-time.png
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.plot import series  # noqa: PLC0415
+
+    _check_figure_path(output)
+    model = BottomModel.load(model_file)
+    opened = _open(ctx, log, **options)
+    results = _replay(ctx, opened, model, half_angle, model.options)
+    labels = None if labels_file is None else _labels_of(labels_file, opened.sha256())
+    fig = (
+        series(results)
+        if labels is None
+        else series(results, labels, label_set=label_set, dead_band_rad=math.radians(dead_band))
+    )
+    _save(fig, output)
+
+
+@plot.command("track")
+@click.argument("log", type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--pipe",
+    "pipe_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="CSV of the pipe axis with columns x_m, y_m (metres).",
+)
+@click.option("--error", "show_error", is_flag=True, help="Plot the tracking error over time instead.")
+@_output_figure
+def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path) -> None:
+    """A simulated run: the trajectory against the pipe, or the tracking error (Figs. 10-15).
+
+    LOG is a log written by `sonarlab simulate`; its /sonarlab/track stream holds the vehicle's
+    track.
+
+    \b
+    Example:
+      sonarlab plot track run.mcap --pipe pipe.csv -o trajectory.png
+      sonarlab plot track run.mcap --error -o tracking-error.png
+    """
+    import numpy as np  # noqa: PLC0415
+    import pandas as pd  # noqa: PLC0415
+
+    from sonarlab.io import read_extra  # noqa: PLC0415
+    from sonarlab.plot import track, tracking_error  # noqa: PLC0415
+
+    _check_figure_path(output)
+    records = read_extra(log, "/sonarlab/track")
+    frame = pd.DataFrame([record for _, record in records])
+    if "t_ns" not in frame.columns:
+        frame["t_ns"] = [t for t, _ in records]
+    frame = frame.astype({"t_ns": "int64"})
+    if show_error:
+        fig = tracking_error(frame)
+    else:
+        pipe = np.zeros((0, 2))
+        if pipe_file is not None:
+            table = pd.read_csv(pipe_file)
+            pipe = table[["x_m", "y_m"]].to_numpy(np.float64)
+        fig = track(frame, pipe)
+    _save(fig, output)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -281,3 +283,158 @@ def test_compare_side_by_side() -> None:
     assert list(table["n_correct"]) == [3, 1]
     assert list(table["n_evaluated"]) == [3, 2]
     assert list(table["n_no_eps"]) == [0, 1]
+
+
+# -- on a real replay, and the command ---------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """Two survey logs over a pipe, a bottom log, a fitted model and a label store."""
+
+    root: Path
+    bottom_log: Path
+    surveys: tuple[Path, Path]
+    model: Path
+    labels: Path
+
+
+SIDES_A = np.array([0.4, -0.4, 0.3, -0.5, 0.6, -0.3, 0.45, -0.45, 0.35, -0.6])
+SIDES_B = np.array([-0.3, 0.5, -0.02, 0.25, -0.45, 0.6])
+
+
+def make_campaign(root: Path) -> Campaign:
+    """Logs written as CSV from the criterion tests' echo model; labels from the true pipe angle."""
+    import sonarlab as sl
+    from sonarlab.io.csv import write_csv
+    from sonarlab.labels import LabelStore
+    from sonarlab.replay import fit_bottom
+    from tests.test_criterion import ALTITUDE, HALF, sector_log
+
+    bottom = root / "bottom.csv"
+    write_csv(bottom, [sector_log(np.full(14, 100.0), seed=3)])
+    model = fit_bottom(sl.open_log(bottom), half_angle_rad=HALF)
+    model_path = root / "bottom.json"
+    model.save(model_path)
+    surveys = (root / "survey-a.csv", root / "survey-b.csv")
+    with LabelStore(root / "labels.db") as store:
+        for path, sides, seed in ((surveys[0], SIDES_A, 4), (surveys[1], SIDES_B, 6)):
+            write_csv(path, [sector_log(sides, seed=seed)])
+            log = sl.open_log(path)
+            sha = log.sha256()
+            for scan in sl.assemble_scans(log.pings(), HALF):
+                t_mid = (scan.t_start_ns + scan.t_end_ns) // 2
+                store.add(
+                    sha, t_mid, pipe_angle_rad=math.atan2(sides[scan.index], ALTITUDE), annotator="test"
+                )
+    return Campaign(root, bottom, surveys, model_path, root / "labels.db")
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Campaign:
+    return make_campaign(tmp_path_factory.mktemp("campaign"))
+
+
+def test_evaluate_a_replay_against_the_store(campaign: Campaign) -> None:
+    import sonarlab as sl
+    from sonarlab.labels import LabelStore
+    from tests.test_criterion import HALF
+
+    log = sl.open_log(campaign.surveys[0])
+    res = sl.replay(log, sl.BottomModel.load(campaign.model), half_angle_rad=HALF)
+    with LabelStore(campaign.labels) as store:
+        lab = store.labels(log.sha256())
+    ev = evaluate(res, lab)
+    assert ev.n_scans == len(SIDES_A)
+    assert ev.n_labelled == len(SIDES_A)
+    assert ev.n_evaluated == len(SIDES_A)
+    expected = int((np.sign(res["eps"].to_numpy()) == np.sign(SIDES_A)).sum())
+    assert ev.n_correct == expected >= 9
+    assert ev.spearman > 0.5
+
+
+def test_evaluate_command(campaign: Campaign, tmp_path: Path) -> None:
+    metrics = tmp_path / "metrics.json"
+    table = tmp_path / "scans.csv"
+    args = [
+        "evaluate",
+        str(campaign.surveys[1]),
+        "--labels",
+        str(campaign.labels),
+        "--bottom",
+        str(campaign.model),
+        "--half-angle",
+        "30",
+        "--dead-band",
+        "1",
+        "--json",
+        str(metrics),
+        "--csv",
+        str(table),
+    ]
+    out = run_cli(*args)
+    data = json.loads(metrics.read_text())
+    # SIDES_B[2] = -0.02 m is 0.57 degrees off the axis: inside the 1-degree dead band
+    assert data["n_evaluated"] == len(SIDES_B) - 1
+    assert data["reasons"]["dead_band"] == 1
+    first = out.splitlines()[0]
+    assert first.startswith(f"{data['n_correct']}/{data['n_evaluated']} correct sign  ")
+    assert "[0, 2) deg" in out
+    assert data["provenance"]["log_sha256"] == data["log_sha256"]
+    assert len(data["provenance"]["bottom_model_sha256"]) == 64
+    frame = pd.read_csv(table)
+    assert len(frame) == len(SIDES_B)
+    assert set(frame["reason"]) == {"evaluated", "dead_band"}
+
+
+def test_evaluate_command_compares_divergences(campaign: Campaign) -> None:
+    out = run_cli(
+        "evaluate",
+        str(campaign.surveys[0]),
+        "--labels",
+        str(campaign.labels),
+        "--bottom",
+        str(campaign.model),
+        "--half-angle",
+        "30",
+        "--compare",
+    )
+    for name in ("kl", "symmetric_kl", "js", "hellinger", "chi2"):
+        assert any(line.strip().startswith(name) for line in out.splitlines()), out
+
+
+def test_evaluate_command_errors_are_one_line(campaign: Campaign, tmp_path: Path) -> None:
+    from sonarlab.labels import LabelStore
+
+    store_path = tmp_path / "two-sets.db"
+    import sonarlab as sl
+
+    sha = sl.open_log(campaign.surveys[1]).sha256()
+    with LabelStore(store_path) as store:
+        store.add(sha, T0, pipe_angle_rad=0.1, label_set="alice")
+        store.add(sha, T0, pipe_angle_rad=0.1, label_set="bob")
+    out = run_cli(
+        "evaluate",
+        str(campaign.surveys[1]),
+        "--labels",
+        str(store_path),
+        "--bottom",
+        str(campaign.model),
+        ok=False,
+    )
+    assert "2 label sets (alice, bob); choose one" in out
+    assert "--label-set" in out
+
+
+def run_cli(*args: str, ok: bool = True) -> str:
+    from click.testing import CliRunner
+
+    from sonarlab.cli import main
+
+    result = CliRunner().invoke(main, ["-q", *args])
+    if ok:
+        assert result.exit_code == 0, result.output
+    else:
+        assert result.exit_code != 0, result.output
+        assert "Traceback" not in result.output
+    return result.output

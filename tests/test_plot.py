@@ -19,7 +19,7 @@ from sonarlab.evaluate import Evaluation
 from sonarlab.evaluate import evaluate as sl_evaluate
 from sonarlab.types import Scan
 from tests.test_criterion import scans_of, seabed_scans, sector_log
-from tests.test_evaluate import at, labels, results
+from tests.test_evaluate import Campaign, at, labels, make_campaign, results, run_cli
 
 
 def lines_with(ax: Axes, marker: str) -> list[Line2D]:
@@ -234,3 +234,61 @@ def test_hist_of_a_scan(model_and_scans: tuple[BottomModel, list[Scan]]) -> None
     result = model.evaluate_scan(s)
     assert f"ε = {result.eps:+.3f}" in ax.get_title()
     assert result.eps < 0  # pipe to port in this scan
+
+
+# -- the plot commands ------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Campaign:
+    return make_campaign(tmp_path_factory.mktemp("plot-campaign"))
+
+
+def test_plot_commands_write_figures(campaign: Campaign, tmp_path: Path) -> None:
+    survey, labels_db, model = str(campaign.surveys[0]), str(campaign.labels), str(campaign.model)
+    common = ["--half-angle", "30"]
+    made = {
+        "eps-angle.png": ["eps-angle", survey, "--labels", labels_db, "--bottom", model, *common],
+        "scan.svg": ["scan", survey, "--scan", "3", "--bottom", model, "--labels", labels_db, *common],
+        "profiles.pdf": ["profiles", survey, "--scan", "3", "--labels", labels_db, *common],
+        "hist.png": ["hist", survey, "--scan", "3", "--bottom", model, *common],
+        "series.png": ["series", survey, "--bottom", model, "--labels", labels_db, *common],
+    }
+    for name, args in made.items():
+        out = run_cli("plot", *args, "-o", str(tmp_path / name))
+        assert f"wrote {tmp_path / name}" in out
+        assert (tmp_path / name).stat().st_size > 1000
+    assert (tmp_path / "scan.svg").read_text().lstrip().startswith("<?xml")
+    assert (tmp_path / "profiles.pdf").read_bytes().startswith(b"%PDF")
+
+
+def test_plot_command_errors(campaign: Campaign, tmp_path: Path) -> None:
+    survey, model = str(campaign.surveys[0]), str(campaign.model)
+    out = run_cli(
+        "plot", "hist", survey, "--scan", "99", "--bottom", model, "-o", str(tmp_path / "h.png"), ok=False
+    )
+    assert "no scan 99" in out
+    out = run_cli(
+        "plot", "hist", survey, "--scan", "1", "--bottom", model, "-o", str(tmp_path / "h.jpg"), ok=False
+    )
+    assert ".png, .svg or .pdf" in out
+    out = run_cli("plot", "profiles", survey, "--scan", "1", "-o", str(tmp_path / "p.png"), ok=False)
+    assert "--pipe-angle" in out
+
+
+def test_plot_track_of_a_simulated_log(tmp_path: Path) -> None:
+    from sonarlab.io.writers import write_pings
+
+    tr = sim_track(50)
+    log = tmp_path / "run.csv"
+    records: list[tuple[int, dict[str, float | int]]] = [
+        (int(t), {"t_ns": int(t), "x_m": float(x), "y_m": float(y), "e_traj_m": float(e)})
+        for t, x, y, e in zip(tr["t_ns"], tr["x_m"], tr["y_m"], tr["e_traj_m"], strict=True)
+    ]
+    write_pings(log, [sector_log([0.3], seed=2)], extra={"/sonarlab/track": records})
+    pipe = tmp_path / "pipe.csv"
+    pd.DataFrame({"x_m": [0.0, 30.0], "y_m": [0.0, 0.0]}).to_csv(pipe, index=False)
+    run_cli("plot", "track", str(log), "--pipe", str(pipe), "-o", str(tmp_path / "track.png"))
+    run_cli("plot", "track", str(log), "--error", "-o", str(tmp_path / "error.png"))
+    assert (tmp_path / "track.png").stat().st_size > 1000
+    assert (tmp_path / "error.png").stat().st_size > 1000

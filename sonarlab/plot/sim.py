@@ -48,8 +48,8 @@ def track(
         figsize: Figure size in inches.
 
     Returns:
-        A figure with one axes in metres at equal aspect: the pipe (thick grey), the trajectory
-        (blue) and its start (a circle) and end (a square).
+        A figure with one axes in metres at equal aspect: the pipe (thick grey; left out when
+        ``pipe_xy`` is empty), the trajectory (blue) and its start (a circle) and end (a square).
 
     Raises:
         ConfigError: a column is missing or ``pipe_xy`` is not (n, 2).
@@ -64,9 +64,10 @@ def track(
     y = track["y_m"].to_numpy(np.float64)
     fig = Figure(figsize=figsize, layout="constrained")
     ax = fig.add_subplot()
-    ax.plot(
-        pipe[:, 0], pipe[:, 1], color="0.45", linewidth=6, alpha=0.6, solid_capstyle="round", label="pipe"
-    )
+    if len(pipe):
+        ax.plot(
+            pipe[:, 0], pipe[:, 1], color="0.45", linewidth=6, alpha=0.6, solid_capstyle="round", label="pipe"
+        )
     ax.plot(x, y, color="tab:blue", linewidth=1.5, label="vehicle trajectory")
     if len(x):
         ax.plot(x[:1], y[:1], "o", color="tab:blue", markersize=7, label="start")
