@@ -392,6 +392,8 @@ def _killed_writer(path: str, committed: Any, in_transaction: Any, n: int) -> No
         for i in range(n):
             s.add(SHA, i, pipe_angle_rad=0.01 * i)
         committed.set()
+        # A tiny page cache makes the open transaction spill its pages into the WAL file.
+        s._conn.execute("PRAGMA cache_size = 2")
         with s.atomic():
             for i in range(n, n + 5_000):
                 s.add(SHA, i, kind="absent")
@@ -408,6 +410,8 @@ def test_a_writer_killed_mid_transaction_leaves_the_committed_labels(tmp_path: P
     proc.start()
     assert in_transaction.wait(120), "the writer never reached its transaction"
     assert committed.is_set()
+    wal = path.with_name(path.name + "-wal")
+    assert wal.stat().st_size > 100_000  # uncommitted pages were on disk when the writer died
     assert proc.pid is not None
     os.kill(proc.pid, signal.SIGKILL)
     proc.join()

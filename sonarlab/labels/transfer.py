@@ -188,10 +188,16 @@ class _Scans:
             return self.bounds[i]
         return None
 
-    def span(self) -> str:
+    def where(self, t_ns: int) -> str:
+        """Where a time that is in no scan lies."""
         if not self.bounds:
             return "the log has no scans"
-        return f"the log's scans span {self.bounds[0].t_start_ns} .. {self.bounds[-1].t_end_ns} ns"
+        i = int(np.searchsorted(self.starts, t_ns, side="right")) - 1
+        if i < 0:
+            return f"it lies before the first scan, which starts at {self.bounds[0].t_start_ns}"
+        if i == len(self.bounds) - 1:
+            return f"it lies after the last scan, which ends at {self.bounds[-1].t_end_ns}"
+        return f"it lies between scans {i} and {i + 1}, in the pause from {self.bounds[i].t_end_ns}"
 
 
 class _RowError(Exception):
@@ -442,7 +448,7 @@ def _label_row(
         elif t_ns is not None:
             bounds = scans.at(t_ns)
             if bounds is None:
-                raise _RowError(f"t_ns {t_ns} falls in no scan ({scans.span()})")
+                raise _RowError(f"t_ns {t_ns} falls in no scan: {scans.where(t_ns)}")
         else:
             raise _RowError("the row has neither t_ns nor scan_index")
         t_ns = bounds.middle_ns if t_ns is None else t_ns
