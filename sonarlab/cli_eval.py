@@ -8,7 +8,6 @@ They are registered on :data:`sonarlab.cli.main` when this module is imported (a
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Callable
@@ -18,6 +17,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import click
 
 from sonarlab.cli import _log_options, _open, main
+from sonarlab.io.base import file_sha256
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -32,14 +32,6 @@ __all__: list[str] = []
 F = TypeVar("F", bound=Callable[..., Any])
 
 FIGURE_SUFFIXES = (".png", ".svg", ".pdf")
-
-
-def _file_sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _radians(deg: float | None) -> float | None:
@@ -265,7 +257,7 @@ def evaluate_cmd(
             "log": str(log),
             "log_sha256": sha,
             "bottom_model": str(model_file),
-            "bottom_model_sha256": _file_sha256(model_file),
+            "bottom_model_sha256": file_sha256(model_file),
             "labels": str(labels_file),
             "half_angle_deg": half_angle,
             "dead_band_deg": dead_band,
@@ -582,3 +574,92 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
             pipe = table[["x_m", "y_m"]].to_numpy(np.float64)
         fig = track(frame, pipe)
     _save(fig, output)
+
+
+# -- report -----------------------------------------------------------------------------------
+
+
+@main.command("report")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@_labels_option(True)
+@_label_set_option
+@_bottom_option(True)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder for index.html, the log pages and their figures.",
+)
+@click.option("--jobs", type=int, default=1, show_default=True, help="Logs analysed in parallel processes.")
+@click.option(
+    "--scheduler",
+    metavar="tcp://HOST:PORT",
+    help="Run the per-log work on this Dask distributed scheduler instead of local processes.",
+)
+@_half_angle_option
+@_dead_band_option
+@click.option(
+    "--max-miss-images", type=int, default=12, show_default=True, help="Misses per log drawn as scan images."
+)
+@click.option("--topic", help="Topic to read, for containers that hold several.")
+@click.option(
+    "--mounting",
+    metavar="zero=Z,direction=D,unit=U",
+    help="Mounting for every log (default: each log's own), e.g. zero=200,direction=1,unit=grad.",
+)
+@click.pass_context
+def report_cmd(
+    ctx: click.Context,
+    /,
+    logs: tuple[Path, ...],
+    labels_file: Path,
+    label_set: str | None,
+    model_file: Path,
+    out_dir: Path,
+    jobs: int,
+    scheduler: str | None,
+    half_angle: float | None,
+    dead_band: float,
+    max_miss_images: int,
+    topic: str | None,
+    mounting: str | None,
+) -> None:
+    """Build an HTML report over a campaign of logs: an index and one page per log.
+
+    Each page has the log's sign agreement with its interval, the agreement by pipe angle, the
+    figures, its misses as scan images and its provenance (sonarlab version, log and bottom-model
+    SHA-256, label-set snapshot, settings). The pages open from the disk, with no server. A log
+    that cannot be read is listed on the index with its error; the others are still reported.
+
+    \b
+    Example:
+      sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report --jobs 4
+      sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report \\
+          --scheduler tcp://10.0.0.5:8786
+    """
+    from sonarlab.config import parse_key_values, parse_mounting  # noqa: PLC0415
+    from sonarlab.report import build  # noqa: PLC0415
+
+    mount = None if mounting is None else parse_mounting(parse_key_values(mounting, what="mounting"))
+    index = build(
+        logs,
+        labels_path=labels_file,
+        label_set=label_set,
+        bottom_path=model_file,
+        out_dir=out_dir,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=not ctx.obj["quiet"],
+        half_angle_rad=_radians(half_angle),
+        dead_band_rad=math.radians(dead_band),
+        max_miss_images=max_miss_images,
+        topic=topic,
+        mounting=mount,
+    )
+    text = index.read_text(encoding="utf-8")
+    failed = text.count('<tr class="failed">')
+    click.echo(
+        f"{len(logs)} logs, {len(logs) - failed} reported" + (f", {failed} not readable" if failed else "")
+    )
+    click.echo(f"wrote {index}")

@@ -1,0 +1,179 @@
+"""The batch report: index and pages, numbers equal to evaluate's, a corrupt log, Dask."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import pytest
+
+import sonarlab as sl
+from sonarlab.evaluate import Evaluation, evaluate
+from sonarlab.labels import LabelStore
+from sonarlab.report import LogTask, analyse_log, build
+from tests.test_criterion import HALF
+from tests.test_evaluate import Campaign, make_campaign, run_cli
+
+
+@pytest.fixture(scope="module")
+def campaign(tmp_path_factory: pytest.TempPathFactory) -> Campaign:
+    return make_campaign(tmp_path_factory.mktemp("report-campaign"))
+
+
+def evaluation_of(campaign: Campaign, log_path: Path) -> Evaluation:
+    log = sl.open_log(log_path)
+    results = sl.replay(log, sl.BottomModel.load(campaign.model), half_angle_rad=HALF)
+    with LabelStore(campaign.labels) as store:
+        return evaluate(results, store.labels(log.sha256()))
+
+
+def pct(value: float) -> str:
+    return f"{100 * value:.1f}%"
+
+
+def corrupt_log(root: Path) -> Path:
+    bad = root / "broken.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)) * 4)
+    return bad
+
+
+@pytest.fixture(scope="module")
+def built(campaign: Campaign, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    logs = [*campaign.surveys, corrupt_log(campaign.root)]
+    return build(
+        logs,
+        labels_path=campaign.labels,
+        bottom_path=campaign.model,
+        out_dir=out,
+        half_angle_rad=HALF,
+        max_miss_images=2,
+    )
+
+
+def test_index_links_both_pages_and_shows_evaluates_numbers(campaign: Campaign, built: Path) -> None:
+    index = built.read_text(encoding="utf-8")
+    links = re.findall(r'href="([^"]+\.html)"', index)
+    assert links == ["survey-a.csv.html", "survey-b.csv.html"]
+    for log_path, link in zip(campaign.surveys, links, strict=True):
+        page = built.parent / link
+        assert page.is_file()
+        ev = evaluation_of(campaign, log_path)
+        row = index.split(f'href="{link}"', 1)[1].split("</tr>", 1)[0]
+        assert f"<td>{ev.n_correct}/{ev.n_evaluated}</td>" in row
+        assert f"{pct(ev.agreement)} [{pct(ev.ci_low)}, {pct(ev.ci_high)}]" in row
+        html = page.read_text(encoding="utf-8")
+        assert ev.headline() in html
+        sha = sl.open_log(log_path).sha256()
+        assert f"SHA-256 {sha}" in html
+        assert "labels SHA-256" in html
+        assert sl.__version__ in html
+        assert 'href="index.html"' in html
+        # every figure the page shows is a file next to it
+        images = re.findall(r'<img src="([^"]+)"', html)
+        assert len(images) >= 2
+        for src in images:
+            assert not src.startswith(("http:", "https:", "/"))
+            assert (built.parent / src).stat().st_size > 1000
+        assert len([s for s in images if "miss-scan-" in s]) == min(2, ev.n_wrong)
+    bottom_sha = sl.io.base.file_sha256(campaign.model)
+    assert bottom_sha in index
+
+
+def test_a_corrupt_log_is_reported_and_the_others_still_built(built: Path) -> None:
+    index = built.read_text(encoding="utf-8")
+    assert index.count('<tr class="failed">') == 1
+    failed = index.split('<tr class="failed">', 1)[1].split("</tr>", 1)[0]
+    assert "broken.mcap" in failed
+    assert "not analysed:" in failed
+    assert not (built.parent / "broken.mcap.html").exists()
+    assert "1 could not be read" in index
+
+
+def test_campaign_total_pools_the_logs(campaign: Campaign, built: Path) -> None:
+    evs = [evaluation_of(campaign, p) for p in campaign.surveys]
+    k = sum(e.n_correct for e in evs)
+    n = sum(e.n_evaluated for e in evs)
+    assert f"All logs: {k}/{n} correct sign" in built.read_text(encoding="utf-8")
+
+
+def test_analyse_log_never_raises(campaign: Campaign, tmp_path: Path) -> None:
+    page = analyse_log(
+        LogTask(
+            path=str(tmp_path / "missing.csv"),
+            slug="missing",
+            labels_path=str(campaign.labels),
+            bottom_path=str(campaign.model),
+        )
+    )
+    assert not page.ok
+    assert page.error is not None
+    assert "missing.csv" in page.error
+
+
+def test_report_with_two_processes_and_the_command(campaign: Campaign, tmp_path: Path) -> None:
+    out = run_cli(
+        "report",
+        *map(str, campaign.surveys),
+        str(corrupt_log(tmp_path)),
+        "--labels",
+        str(campaign.labels),
+        "--bottom",
+        str(campaign.model),
+        "--out",
+        str(tmp_path / "rep"),
+        "--jobs",
+        "2",
+        "--half-angle",
+        "30",
+    )
+    assert "3 logs, 2 reported, 1 not readable" in out
+    index = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
+    assert 'href="survey-a.csv.html"' in index
+    assert 'href="survey-b.csv.html"' in index
+
+
+def test_report_on_a_local_dask_cluster(campaign: Campaign, tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    with (
+        distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        index = build(
+            campaign.surveys,
+            labels_path=campaign.labels,
+            bottom_path=campaign.model,
+            out_dir=tmp_path / "dask",
+            scheduler=client,
+            half_angle_rad=math.radians(30.0),
+        )
+        by_address = build(
+            campaign.surveys[:1],
+            labels_path=campaign.labels,
+            bottom_path=campaign.model,
+            out_dir=tmp_path / "dask-address",
+            scheduler=cluster.scheduler_address,
+            half_angle_rad=math.radians(30.0),
+        )
+    ev = evaluation_of(campaign, campaign.surveys[1])
+    text = index.read_text(encoding="utf-8")
+    assert f"<td>{ev.n_correct}/{ev.n_evaluated}</td>" in text
+    assert 'href="survey-a.csv.html"' in by_address.read_text(encoding="utf-8")
+
+
+def test_build_checks_its_inputs(campaign: Campaign, tmp_path: Path) -> None:
+    with pytest.raises(sl.ConfigError, match="at least one log"):
+        build([], labels_path=campaign.labels, bottom_path=campaign.model, out_dir=tmp_path)
+    with pytest.raises(sl.ConfigError, match="jobs"):
+        build(
+            campaign.surveys,
+            labels_path=campaign.labels,
+            bottom_path=campaign.model,
+            out_dir=tmp_path,
+            jobs=0,
+        )
+    with pytest.raises(FileNotFoundError):
+        build(
+            campaign.surveys, labels_path=tmp_path / "none.db", bottom_path=campaign.model, out_dir=tmp_path
+        )
