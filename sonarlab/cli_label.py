@@ -1,3 +1,385 @@
-"""The `sonarlab label` command(s); registered on :data:`sonarlab.cli.main` on import."""
+"""The ``sonarlab label`` commands; registered on :data:`sonarlab.cli.main` on import.
+
+Each opens the label store (``--store``, default ``./labels.db``), calls one function of
+:mod:`sonarlab.labels` and prints.
+"""
+
+# ruff: noqa: D301 - click needs a real \b before unwrapped paragraphs, as in sonarlab/cli.py
 
 from __future__ import annotations
+
+import functools
+import math
+import re
+from collections.abc import Callable
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import click
+
+from sonarlab.cli import _log_options, _open, main
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from sonarlab.labels import LabelStore
+
+__all__: list[str] = []
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+DEFAULT_STORE = Path("labels.db")
+_SHA256 = re.compile(r"[0-9a-fA-F]{64}")
+_NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}
+
+
+def _store_option(func: F) -> F:
+    @click.option(
+        "--store",
+        "store_path",
+        type=click.Path(dir_okay=False, path_type=Path),
+        default=DEFAULT_STORE,
+        show_default=True,
+        help="The label store (an SQLite file; created when missing).",
+    )
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        return func(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _label_set_option(default: str | None) -> Callable[[F], F]:
+    return click.option(
+        "--label-set",
+        default=default,
+        show_default=default is not None,
+        help="The label set (a campaign or an annotator's pass)."
+        + ("" if default else " Default: every label set."),
+    )
+
+
+def _store(path: Path) -> LabelStore:
+    from sonarlab.labels import LabelStore  # noqa: PLC0415
+
+    return LabelStore(path)
+
+
+def _log_sha(ctx: click.Context, log: str, options: dict[str, Any]) -> str:
+    """The SHA-256 of LOG: a log file or folder, or a SHA-256 the store already knows."""
+    if not Path(log).exists() and _SHA256.fullmatch(log):
+        return log.lower()
+    return _open(ctx, Path(log), **options).sha256()
+
+
+def _table(frame: pd.DataFrame) -> str:
+    shown = frame.astype(object).where(frame.notna(), "-")
+    return shown.to_string(index=False)
+
+
+def _shown_labels(frame: pd.DataFrame) -> pd.DataFrame:
+    import numpy as np  # noqa: PLC0415
+
+    from sonarlab.cli import _iso  # noqa: PLC0415
+
+    out = frame.copy()
+    columns = list(out.columns)
+    out.insert(columns.index("t_ns") + 1, "time", [_iso(int(t)) for t in frame["t_ns"]])
+    out.insert(
+        list(out.columns).index("pipe_angle_rad") + 1,
+        "pipe_angle_deg",
+        np.round(np.degrees(frame["pipe_angle_rad"].to_numpy()), 2),
+    )
+    drop = [c for c in ("log_sha256", "t_start_ns", "t_end_ns", "pipe_angle_rad", "created_at") if c in out]
+    return out.drop(columns=drop)
+
+
+@main.group()
+def label() -> None:
+    """Mark where the pipe is in each scan, and keep those labels in a store.
+
+    Labels live in an SQLite file (--store, default ./labels.db) as revisions that are never
+    rewritten: a correction supersedes a label, a retraction withdraws it, and the history of
+    every scan stays. A label refers to a scan by the log's SHA-256 and a time inside the scan.
+
+    \b
+    Examples:
+      sonarlab label annotate dive.mcap --store labels.db --label-set first-pass
+      sonarlab label import marks.csv --log dive.mcap
+      sonarlab label list dive.mcap
+      sonarlab label stats --compare first-pass second-pass
+      sonarlab label export -o labels.json
+    """
+
+
+@label.command("annotate")
+@click.argument("log", type=click.Path(path_type=Path))
+@_store_option
+@_label_set_option("default")
+@click.option("--annotator", help="Your name in the labels (default: $USER).")
+@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option("--start-scan", type=int, default=0, show_default=True, help="Index of the first scan shown.")
+@_log_options
+@click.pass_context
+def annotate_cmd(
+    ctx: click.Context,
+    /,
+    log: Path,
+    store_path: Path,
+    label_set: str,
+    annotator: str | None,
+    half_angle: float | None,
+    start_scan: int,
+    **options: Any,
+) -> None:
+    """Open a window to mark the pipe centre in each scan of LOG.
+
+    The current scan is drawn as a fan (across-track against depth, intensity in colour, the
+    sonar axis in red) with its neighbours below. Click the pipe centre to mark it; keys: n/p
+    next/previous, a absent, u unusable, z undo, s skip, q quit. Every mark is saved at once.
+
+    \b
+    Example:
+      sonarlab label annotate dive.mcap --store labels.db --label-set first-pass --half-angle 40
+    """
+    import matplotlib as mpl  # noqa: PLC0415
+
+    backend = str(mpl.get_backend()).lower()
+    if backend in _NON_INTERACTIVE:
+        raise click.ClickException(
+            f"matplotlib's backend {backend!r} cannot open a window; "
+            "run where a display is available, with e.g. MPLBACKEND=QtAgg or MPLBACKEND=TkAgg"
+        )
+    from sonarlab.labels.annotate import Annotator, AnnotatorWindow  # noqa: PLC0415
+    from sonarlab.scans import assemble_scans  # noqa: PLC0415
+
+    opened = _open(ctx, log, **options)
+    scans = list(assemble_scans(opened.pings(), None if half_angle is None else math.radians(half_angle)))
+    if not scans:
+        raise click.ClickException(f"{log}: the log holds no scans to annotate")
+    with _store(store_path) as store:
+        sha = store.register_log(opened)
+        ann = Annotator(store, scans, sha, label_set=label_set, annotator=annotator)
+        ann.position = min(max(start_scan, 0), len(scans) - 1)
+        AnnotatorWindow(ann).show()
+        n = len(store.labels(sha, label_set))
+    click.echo(f"{n} of {len(scans)} scans of {log} are labelled in label set {label_set!r} ({store_path})")
+
+
+@label.command("import")
+@click.argument("file", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--log",
+    "log_path",
+    type=click.Path(path_type=Path),
+    help="The log the labels refer to (rows are matched to its scans); not needed for a history export.",
+)
+@_store_option
+@_label_set_option(None)
+@click.option("--annotator", help="Annotator of rows without an annotator cell (default: $USER).")
+@click.option(
+    "--skip-bad", is_flag=True, help="Import the good rows and list the bad ones (default: all or nothing)."
+)
+@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@_log_options
+@click.pass_context
+def import_cmd(
+    ctx: click.Context,
+    /,
+    file: Path,
+    log_path: Path | None,
+    store_path: Path,
+    label_set: str | None,
+    annotator: str | None,
+    skip_bad: bool,
+    half_angle: float | None,
+    **options: Any,
+) -> None:
+    """Import labels from a CSV file (one row per scan), or a CSV or JSON export of a store.
+
+    A labels CSV has t_ns or scan_index, and one of pipe_angle_deg, pipe_angle_rad, side or
+    kind (see the README). A bad row (a time in no scan, an angle outside the sector, an unknown
+    log, a duplicate, a malformed number) is reported as FILE:LINE: reason, and nothing is
+    imported unless --skip-bad.
+
+    \b
+    Example:
+      sonarlab label import marks.csv --log dive.mcap --label-set diver-notes
+    """
+    from sonarlab.labels.transfer import import_csv  # noqa: PLC0415
+
+    opened = None if log_path is None else _open(ctx, log_path, **options)
+    with _store(store_path) as store:
+        if file.suffix.lower() == ".json":
+            report = store.import_json(file)
+        else:
+            report = import_csv(
+                store,
+                file,
+                log=opened,
+                label_set=label_set,
+                skip_bad=skip_bad,
+                annotator=annotator,
+                half_angle_rad=None if half_angle is None else math.radians(half_angle),
+            )
+    for bad in report.bad:
+        click.echo(f"skipped {bad}", err=True)
+    click.echo(
+        f"imported {report.imported} of {report.n_rows} rows from {file} into {store_path}"
+        + (f" ({report.unchanged} already there)" if report.unchanged else "")
+        + (f", {len(report.bad)} bad rows skipped" if report.bad else "")
+    )
+
+
+@label.command("export")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="Output file: .csv or .json (every revision, readable back with `sonarlab label import`).",
+)
+@_store_option
+def export_cmd(output: Path, store_path: Path) -> None:
+    """Export the whole store, every revision with its links, to CSV or JSON.
+
+    \b
+    Example:
+      sonarlab label export -o labels.json --store labels.db
+    """
+    suffix = output.suffix.lower()
+    if suffix not in (".csv", ".json"):
+        raise click.ClickException(f"{output}: export to a .csv or a .json file")
+    with _store(store_path) as store:
+        n = store.export_json(output) if suffix == ".json" else store.export_csv(output)
+    click.echo(f"wrote {n} revisions to {output}")
+
+
+@label.command("list")
+@click.argument("log")
+@_store_option
+@_label_set_option(None)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["table", "csv", "json"]),
+    default="table",
+    show_default=True,
+    help="Output format.",
+)
+@_log_options
+@click.pass_context
+def list_cmd(
+    ctx: click.Context, /, log: str, store_path: Path, label_set: str | None, fmt: str, **options: Any
+) -> None:
+    """List the current labels of LOG (a log file, or its SHA-256), one row per scan.
+
+    \b
+    Example:
+      sonarlab label list dive.mcap --label-set first-pass
+    """
+    sha = _log_sha(ctx, log, options)
+    with _store(store_path) as store:
+        frame = store.labels(sha, label_set)
+    if fmt == "csv":
+        click.echo(frame.to_csv(index=False), nl=False)
+    elif fmt == "json":
+        click.echo(frame.to_json(orient="records", indent=2))
+    elif frame.empty:
+        click.echo(f"no labels for log {sha[:12]} in {store_path}")
+    else:
+        click.echo(_table(_shown_labels(frame)))
+        click.echo(f"{len(frame)} labels of log {sha[:12]}")
+
+
+@label.command("history")
+@click.argument("log")
+@click.option("--t-ns", "t_ns", type=int, required=True, help="A time inside the scan (ns since the epoch).")
+@_store_option
+@_label_set_option(None)
+@_log_options
+@click.pass_context
+def history_cmd(
+    ctx: click.Context, /, log: str, t_ns: int, store_path: Path, label_set: str | None, **options: Any
+) -> None:
+    """Show every revision of the labels of one scan of LOG, oldest first.
+
+    \b
+    Example:
+      sonarlab label history dive.mcap --t-ns 1780308004000000000
+    """
+    sha = _log_sha(ctx, log, options)
+    with _store(store_path) as store:
+        frame = store.history(sha, t_ns, label_set)
+    if frame.empty:
+        click.echo(f"no labels at t_ns {t_ns} for log {sha[:12]}")
+        return
+    shown = _shown_labels(frame)
+    shown.insert(list(shown.columns).index("kind"), "created_at", frame["created_at"])
+    shown["retracted"] = ["retracted" if r else "" for r in frame["retracted"]]
+    click.echo(_table(shown.drop(columns=["tool", "tool_version"])))
+
+
+@label.command("stats")
+@_store_option
+@click.option(
+    "--compare",
+    nargs=2,
+    metavar="SET_A SET_B",
+    help="Two label sets to compare: sign agreement and RMS angle difference on the scans both label.",
+)
+@click.option("--log", "log", help="Only this log (a log file, or its SHA-256).")
+@_log_options
+@click.pass_context
+def stats_cmd(
+    ctx: click.Context,
+    /,
+    store_path: Path,
+    compare: tuple[str, str] | None,
+    log: str | None,
+    **options: Any,
+) -> None:
+    """Count the current labels per log, label set and annotator; compare two label sets.
+
+    \b
+    Example:
+      sonarlab label stats --store labels.db --compare alice bob
+    """
+    from sonarlab.labels.stats import agreement, counts  # noqa: PLC0415
+
+    sha = None if log is None else _log_sha(ctx, log, options)
+    with _store(store_path) as store:
+        labels = store.labels(sha)
+        logs = store.logs()
+    if labels.empty:
+        click.echo(f"no labels in {store_path}")
+    else:
+        names = {
+            str(s): (Path(p).name if isinstance(p, str) else "?")
+            for s, p in zip(logs["sha256"], logs["first_path"], strict=True)
+        }
+        table = counts(labels)
+        table.insert(0, "log", [f"{names.get(s, '?')} ({s[:8]})" for s in table["log_sha256"]])
+        click.echo(_table(table.drop(columns=["log_sha256"])))
+        click.echo(f"{len(labels)} labels of {labels['log_sha256'].nunique()} logs")
+    if compare:
+        a, b = compare
+        for name in (a, b):
+            if labels.empty or not (labels["label_set"] == name).any():
+                raise click.ClickException(f"{store_path}: no current labels in label set {name!r}")
+        result = agreement(labels, a, b)
+        click.echo(f"\n{a} vs {b}: {result.n_pairs} scans labelled in both")
+        if result.n_signed:
+            click.echo(
+                f"  sign agreement    {result.sign_agreement:.1%} ({result.n_same_sign} of {result.n_signed})"
+            )
+        else:
+            click.echo("  sign agreement    - (no scan with a side in both)")
+        if result.n_angles:
+            click.echo(
+                f"  RMS angle diff    {math.degrees(result.rms_angle_diff_rad):.2f} deg "
+                f"({result.n_angles} scans)"
+            )
+        else:
+            click.echo("  RMS angle diff    - (no scan with an angle in both)")
+        click.echo(f"  kinds differ      {result.n_kind_mismatch}")

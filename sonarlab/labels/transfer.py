@@ -272,7 +272,8 @@ def _refuse(path: Path, bad: Sequence[BadRow]) -> LabelStoreError:
         first.reason + more,
         path=path,
         line=first.line,
-        hint=f"nothing was imported ({len(bad)} bad rows); fix them, or import the good rows with --skip-bad",
+        hint=f"nothing was imported ({len(bad)} bad row{'s' if len(bad) > 1 else ''}); fix "
+        f"{'them' if len(bad) > 1 else 'it'}, or import the good rows with skip_bad (--skip-bad)",
     )
 
 

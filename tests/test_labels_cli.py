@@ -1,0 +1,96 @@
+from __future__ import annotations
+
+import json
+import sqlite3
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from sonarlab.cli import main
+from sonarlab.io import open_log
+from sonarlab.labels import LabelStore
+from tests.conftest import DEMO
+
+
+def run(*args: str, ok: bool = True) -> str:
+    result = CliRunner().invoke(main, ["-q", *args])
+    if ok:
+        assert result.exit_code == 0, result.output
+    else:
+        assert result.exit_code != 0, result.output
+        assert "Traceback" not in result.output
+        assert result.exception is None or isinstance(result.exception, SystemExit)
+    return result.output
+
+
+@pytest.fixture
+def marks(tmp_path: Path) -> Path:
+    path = tmp_path / "marks.csv"
+    path.write_text(
+        "scan_index,pipe_angle_deg,side,label_set,annotator\n"
+        "1,10,,alice,alice\n2,-5,,alice,alice\n3,20,,alice,alice\n"
+        "1,12,,bob,bob\n2,,right,bob,bob\n3,16,,bob,bob\n"
+    )
+    return path
+
+
+def test_import_list_history_stats_export(tmp_path: Path, marks: Path) -> None:
+    store = str(tmp_path / "labels.db")
+    out = run("label", "import", str(marks), "--log", str(DEMO), "--store", store)
+    assert "imported 6 of 6 rows" in out
+    assert "already there" in run("label", "import", str(marks), "--log", str(DEMO), "--store", store)
+    listed = run("label", "list", str(DEMO), "--store", store, "--label-set", "alice")
+    assert "3 labels of log" in listed
+    assert "10.0" in listed and "-5.0" in listed
+    sha = open_log(DEMO, progress=False).sha256()
+    as_json = json.loads(run("label", "list", sha, "--store", store, "--format", "json"))
+    assert len(as_json) == 6
+    t_ns = next(r["t_ns"] for r in as_json if r["scan_index"] == 1 and r["label_set"] == "alice")
+    history = run("label", "history", str(DEMO), "--t-ns", str(t_ns), "--store", store)
+    assert "alice" in history and "bob" in history
+    stats = run("label", "stats", "--store", store, "--compare", "alice", "bob")
+    assert "demo-ping360.csv" in stats
+    assert "alice vs bob: 3 scans labelled in both" in stats
+    assert "sign agreement    66.7% (2 of 3)" in stats
+    assert "RMS angle diff    3.16 deg (2 scans)" in stats  # sqrt((2^2 + 4^2) / 2)
+    for suffix in ("csv", "json"):
+        exported = tmp_path / f"labels.{suffix}"
+        assert "wrote 6 revisions" in run("label", "export", "-o", str(exported), "--store", store)
+        copy = str(tmp_path / f"copy-{suffix}.db")
+        run("label", "import", str(exported), "--store", copy)
+        assert run("label", "list", sha, "--store", copy) == run("label", "list", sha, "--store", store)
+
+
+def test_bad_rows_are_reported_with_their_lines(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t_ns,pipe_angle_deg\n1780308004000000000,10\n1780308004000000000,11\n1,0\n")
+    store = str(tmp_path / "labels.db")
+    out = run("label", "import", str(bad), "--log", str(DEMO), "--store", store, ok=False)
+    assert "bad.csv:3: duplicate of line 2" in out
+    assert "bad.csv:4: t_ns 1 falls in no scan" in out
+    assert "nothing was imported (2 bad rows)" in out
+    assert "no labels" in run("label", "list", str(DEMO), "--store", store)
+    out = run("label", "import", str(bad), "--log", str(DEMO), "--store", store, "--skip-bad")
+    assert "imported 1 of 3 rows" in out
+    assert "skipped" in out and "bad.csv:4" in out
+
+
+def test_annotate_needs_a_window(tmp_path: Path) -> None:
+    out = run("label", "annotate", str(DEMO), "--store", str(tmp_path / "labels.db"), ok=False)
+    assert "cannot open a window" in out
+
+
+def test_errors_are_one_line(tmp_path: Path) -> None:
+    store = tmp_path / "labels.db"
+    assert "export to a .csv or a .json" in run("label", "export", "-o", str(tmp_path / "x.txt"), ok=False)
+    with LabelStore(store) as s:
+        s.add("ab" * 32, 1, side="left")
+    out = run("label", "stats", "--store", str(store), "--compare", "default", "nope", ok=False)
+    assert "no current labels in label set 'nope'" in out
+    conn = sqlite3.connect(store)
+    conn.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x', 'x')")
+    conn.commit()
+    conn.close()
+    out = run("label", "list", "ab" * 32, "--store", str(store), ok=False)
+    assert "schema version 99, newer than" in out
