@@ -25,7 +25,7 @@ if TYPE_CHECKING:
 
     from sonarlab.criterion import BottomModel, CriterionOptions
     from sonarlab.io.base import Log
-    from sonarlab.types import Scan
+    from sonarlab.types import FieldMapping, Mounting, Scan
 
 __all__: list[str] = []
 
@@ -579,6 +579,36 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
 # -- report -----------------------------------------------------------------------------------
 
 
+def _mounting_and_mapping(
+    *,
+    map_items: tuple[str, ...],
+    mapping_file: Path | None,
+    mounting: str | None,
+    config_file: Path | None,
+    topic: str | None,
+) -> tuple[Mounting | None, FieldMapping | None]:
+    """The mounting and mapping the log options give, with the precedence of ``sonarlab.cli._open``."""
+    from sonarlab.cli import DEFAULT_CONFIG  # noqa: PLC0415
+    from sonarlab.config import load_settings, parse_key_values, parse_mapping, parse_mounting  # noqa: PLC0415
+
+    del topic  # passed to the report on its own
+    if config_file is None and Path(DEFAULT_CONFIG).is_file():
+        config_file = Path(DEFAULT_CONFIG)
+    settings = load_settings(config_file)
+    mapping: dict[str, Any] = dict(settings.mapping)
+    if mapping_file is not None:
+        mapping.update(load_settings(mapping_file).mapping)
+    if map_items:
+        mapping.update(parse_key_values(map_items, what="mapping"))
+    mount: dict[str, Any] | None = dict(settings.mounting) if settings.mounting else None
+    if mounting:
+        mount = {**(mount or {}), **parse_key_values(mounting, what="mounting")}
+    return (
+        None if mount is None else parse_mounting(mount),
+        parse_mapping(mapping) if mapping else None,
+    )
+
+
 @main.command("report")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @_labels_option(True)
@@ -602,12 +632,7 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
 @click.option(
     "--max-miss-images", type=int, default=12, show_default=True, help="Misses per log drawn as scan images."
 )
-@click.option("--topic", help="Topic to read, for containers that hold several.")
-@click.option(
-    "--mounting",
-    metavar="zero=Z,direction=D,unit=U",
-    help="Mounting for every log (default: each log's own), e.g. zero=200,direction=1,unit=grad.",
-)
+@_log_options
 @click.pass_context
 def report_cmd(
     ctx: click.Context,
@@ -622,8 +647,7 @@ def report_cmd(
     half_angle: float | None,
     dead_band: float,
     max_miss_images: int,
-    topic: str | None,
-    mounting: str | None,
+    **options: Any,
 ) -> None:
     """Build an HTML report over a campaign of logs: an index and one page per log.
 
@@ -638,10 +662,9 @@ def report_cmd(
       sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report \\
           --scheduler tcp://10.0.0.5:8786
     """
-    from sonarlab.config import parse_key_values, parse_mounting  # noqa: PLC0415
     from sonarlab.report import build  # noqa: PLC0415
 
-    mount = None if mounting is None else parse_mounting(parse_key_values(mounting, what="mounting"))
+    mount, mapping = _mounting_and_mapping(**options)
     index = build(
         logs,
         labels_path=labels_file,
@@ -654,8 +677,9 @@ def report_cmd(
         half_angle_rad=_radians(half_angle),
         dead_band_rad=math.radians(dead_band),
         max_miss_images=max_miss_images,
-        topic=topic,
+        topic=options["topic"],
         mounting=mount,
+        mapping=mapping,
     )
     text = index.read_text(encoding="utf-8")
     failed = text.count('<tr class="failed">')

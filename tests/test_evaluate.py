@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 import pytest
 
@@ -301,6 +302,14 @@ class Campaign:
 
 SIDES_A = np.array([0.4, -0.4, 0.3, -0.5, 0.6, -0.3, 0.45, -0.45, 0.35, -0.6])
 SIDES_B = np.array([-0.3, 0.5, -0.02, 0.25, -0.45, 0.6])
+MISLABELLED_A = (2, 7)
+"""Scans of survey A labelled on the wrong side on purpose, so that the campaign has misses."""
+
+
+def labelled_sides(sides: npt.NDArray[np.float64], wrong: tuple[int, ...] = ()) -> npt.NDArray[np.float64]:
+    out = sides.copy()
+    out[list(wrong)] *= -1
+    return out
 
 
 def make_campaign(root: Path) -> Campaign:
@@ -318,14 +327,18 @@ def make_campaign(root: Path) -> Campaign:
     model.save(model_path)
     surveys = (root / "survey-a.csv", root / "survey-b.csv")
     with LabelStore(root / "labels.db") as store:
-        for path, sides, seed in ((surveys[0], SIDES_A, 4), (surveys[1], SIDES_B, 6)):
+        for path, sides, wrong, seed in (
+            (surveys[0], SIDES_A, MISLABELLED_A, 4),
+            (surveys[1], SIDES_B, (), 6),
+        ):
             write_csv(path, [sector_log(sides, seed=seed)])
             log = sl.open_log(path)
             sha = log.sha256()
+            marked = labelled_sides(sides, wrong)
             for scan in sl.assemble_scans(log.pings(), HALF):
                 t_mid = (scan.t_start_ns + scan.t_end_ns) // 2
                 store.add(
-                    sha, t_mid, pipe_angle_rad=math.atan2(sides[scan.index], ALTITUDE), annotator="test"
+                    sha, t_mid, pipe_angle_rad=math.atan2(marked[scan.index], ALTITUDE), annotator="test"
                 )
     return Campaign(root, bottom, surveys, model_path, root / "labels.db")
 
@@ -348,9 +361,12 @@ def test_evaluate_a_replay_against_the_store(campaign: Campaign) -> None:
     assert ev.n_scans == len(SIDES_A)
     assert ev.n_labelled == len(SIDES_A)
     assert ev.n_evaluated == len(SIDES_A)
-    expected = int((np.sign(res["eps"].to_numpy()) == np.sign(SIDES_A)).sum())
-    assert ev.n_correct == expected >= 9
-    assert ev.spearman > 0.5
+    eps_sign = np.sign(res["eps"].to_numpy())
+    assert (eps_sign == np.sign(SIDES_A)).sum() >= 9  # the criterion finds the true side
+    expected = int((eps_sign == np.sign(labelled_sides(SIDES_A, MISLABELLED_A))).sum())
+    assert ev.n_correct == expected
+    assert ev.n_wrong >= len(MISLABELLED_A)
+    assert set(MISLABELLED_A) <= set(ev.misses["scan_index"])
 
 
 def test_evaluate_command(campaign: Campaign, tmp_path: Path) -> None:

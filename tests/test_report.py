@@ -177,3 +177,25 @@ def test_build_checks_its_inputs(campaign: Campaign, tmp_path: Path) -> None:
         build(
             campaign.surveys, labels_path=tmp_path / "none.db", bottom_path=campaign.model, out_dir=tmp_path
         )
+
+
+def test_report_command_passes_the_mounting_on(campaign: Campaign, tmp_path: Path) -> None:
+    ev = evaluation_of(campaign, campaign.surveys[0])
+    run_cli(
+        "report",
+        str(campaign.surveys[0]),
+        "--labels",
+        str(campaign.labels),
+        "--bottom",
+        str(campaign.model),
+        "--out",
+        str(tmp_path / "flipped"),
+        "--half-angle",
+        "30",
+        "--mounting",
+        "zero=0,direction=-1,unit=deg",
+    )
+    index = (tmp_path / "flipped" / "index.html").read_text(encoding="utf-8")
+    # mirrored angles flip every eps against the same labels: the misses become the hits
+    assert f"<td>{ev.n_wrong}/{ev.n_evaluated}</td>" in index
+    assert "zero=0,direction=-1,unit=deg" in index

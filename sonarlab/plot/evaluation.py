@@ -221,7 +221,7 @@ def series(
         if ev.dead_band_rad > 0:
             band = math.degrees(ev.dead_band_rad)
             ax_lab.axhspan(-band, band, color="0.85", label="dead band")
-        ax_lab.set_ylabel("labelled pipe angle (deg, + = stbd)")
+        ax_lab.set_ylabel("label: pipe angle (deg)")
         ax_lab.set_xlabel("time since first scan (s)")
         ax_lab.grid(True, alpha=0.3)
         ax_lab.legend(loc="best", fontsize="x-small")

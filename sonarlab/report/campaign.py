@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import json
 import math
 import os
 import re
@@ -124,6 +125,11 @@ def _iso(t_ns: object) -> str:
         return NONE
     stamp = datetime.fromtimestamp(t_ns // 1_000_000_000, tz=UTC)
     return f"{stamp:%Y-%m-%d %H:%M:%S}.{t_ns % 1_000_000_000 // 1_000_000:03d} UTC"
+
+
+def _degrees(rad: float | None) -> float | None:
+    """Radians to degrees, rounded so that 30 degrees shows as 30.0, not 29.999999999999996."""
+    return None if rad is None else round(math.degrees(rad), 9)
 
 
 def _png(fig: Figure) -> bytes:
@@ -287,12 +293,12 @@ def _analyse(task: LogTask) -> LogPage:
         "labels": task.labels_path,
         "labels_snapshot": label_snapshot(labels, ev.label_set),
         "configuration": {
-            "half_angle_deg": None if task.half_angle_rad is None else math.degrees(task.half_angle_rad),
-            "dead_band_deg": math.degrees(task.dead_band_rad),
-            "criterion": model.options.to_dict(),
+            "half_angle_deg": _degrees(task.half_angle_rad),
+            "dead_band_deg": _degrees(task.dead_band_rad),
+            "criterion": json.dumps(model.options.to_dict()),
             "topic": task.topic,
             "mounting": None if task.mounting is None else task.mounting.describe(),
-            "mapping": None if task.mapping is None else task.mapping.as_dict(),
+            "mapping": None if task.mapping is None else json.dumps(task.mapping.as_dict()),
         },
     }
     html = (
@@ -503,8 +509,8 @@ def _index_html(
     }
     first = tasks[0]
     configuration = {
-        "half_angle_deg": None if first.half_angle_rad is None else math.degrees(first.half_angle_rad),
-        "dead_band_deg": math.degrees(first.dead_band_rad),
+        "half_angle_deg": _degrees(first.half_angle_rad),
+        "dead_band_deg": _degrees(first.dead_band_rad),
         "label_set": label_set,
         "topic": first.topic,
         "mounting": None if first.mounting is None else first.mounting.describe(),
