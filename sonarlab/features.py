@@ -427,19 +427,25 @@ def _geometry(
 class _Profile(NamedTuple):
     """The profile of a chunk of pings (see :func:`_profile`)."""
 
-    work: npt.NDArray[np.float32]  # (n, m): blanked and invalid samples 0, smoothed
+    work: npt.NDArray[np.float32]  # (n, m): blanked and invalid samples 0, smoothed (unless raw)
     step: FloatArray  # per ping, metres (1 where unknown)
     metric: BoolArray  # per ping, whether the step is known
     base: int  # column of ``intensities`` where ``work`` starts
     lo: IntArray  # per ping, first column of ``work`` holding data (after blanking)
     hi: IntArray  # per ping, one past the last column holding data (``n_samples``)
+    raw: bool  # ``work`` is a view of ``intensities``: NaN and negative values not yet set to 0
 
 
-def _profile(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> _Profile:
+def _profile(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec, *, allow_raw: bool = False) -> _Profile:
     """The (smoothed) profile of pings ``lo..hi``.
 
     Blanked samples, samples past ``n_samples`` and NaN are 0; columns start at the smallest
     first unblanked sample. Smoothing sees zeros outside each ping's data (zero padding).
+
+    With ``allow_raw``, when nothing is to be blanked or smoothed within those columns (every
+    ping's data starts at the first column: the usual case of one range setting), ``work`` is
+    a view of the intensities, not cleaned (``raw`` is True): the caller deals with NaN and
+    negative values (see :func:`_peaks`). This saves a pass that writes the whole chunk.
     """
     step, metric, first = _geometry(pings, lo, hi, spec)
     raw = pings.intensities[lo:hi]
@@ -447,19 +453,22 @@ def _profile(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> _Profile:
     ns = pings.n_samples[lo:hi].astype(np.int64)
     used = min(width, int(ns.max(initial=0)))
     base = min(int(first.min(initial=0)), used)
-    # fmax maps NaN (past n_samples) to 0 and clips negative values in the same pass.
-    work = np.fmax(raw[:, base:used], np.float32(0.0))
-    m = work.shape[1]
+    m = used - base
     data_lo = np.clip(first - base, 0, m)
     data_hi = np.clip(ns - base, 0, m)
+    width_smp = np.where(metric, spec.smoothing_m / step, spec.smoothing_samples)
+    smooth = spec.smoothing != "none" and m and float(width_smp.max(initial=0.0)) > 0
+    if allow_raw and not smooth and int(data_lo.max(initial=0)) == 0:
+        return _Profile(raw[:, base:used], step, metric, base, data_lo, data_hi, raw=True)
+    # fmax maps NaN (past n_samples) to 0 and clips negative values in the same pass.
+    work = np.fmax(raw[:, base:used], np.float32(0.0))
     if n and int(data_lo.max(initial=0)) > 0:
         work[np.arange(m)[None, :] < data_lo[:, None]] = 0.0
     if n and int(data_hi.min(initial=m)) < m:
         work[np.arange(m)[None, :] >= data_hi[:, None]] = 0.0
-    width_smp = np.where(metric, spec.smoothing_m / step, spec.smoothing_samples)
-    if spec.smoothing != "none" and m and float(width_smp.max(initial=0.0)) > 0:
+    if smooth:
         work = _smooth(work, width_smp, spec.smoothing)
-    return _Profile(work, step, metric, base, data_lo, np.maximum(data_hi, data_lo))
+    return _Profile(work, step, metric, base, data_lo, np.maximum(data_hi, data_lo), raw=False)
 
 
 def _smooth(work: npt.NDArray[np.float32], width: FloatArray, kind: Smoothing) -> npt.NDArray[np.float32]:
@@ -501,15 +510,33 @@ def _half_windows(step: FloatArray, metric: BoolArray, spec: FeatureSpec) -> Int
     return np.maximum(half, 1).astype(np.int64)
 
 
-def _peaks(work: npt.NDArray[np.float32], h: int) -> tuple[IntArray, npt.NDArray[np.float32], IntArray]:
-    """Argmax, maximum and flat-top run length (capped at ``h + 1``) of each row."""
+def _peaks(
+    work: npt.NDArray[np.float32], h: int, raw_hi: IntArray | None = None
+) -> tuple[IntArray, npt.NDArray[np.float32], IntArray]:
+    """Argmax, maximum and flat-top run length (capped at ``h + 1``) of each row.
+
+    ``raw_hi``: ``work`` is a raw profile (:func:`_profile`), each row's data ending at this
+    column. Where the row's maximum is positive, the raw argmax is that of the clean profile
+    (negative values, set to 0 there, cannot hold the maximum); rows where it meets a NaN or
+    whose data ends before the last column are done again cleaned; rows without a positive
+    maximum have no echo, and what is found for them is never used.
+    """
     n, m = work.shape
     rows = np.arange(n)
-    i0 = work.argmax(axis=1).astype(np.int64)
+    i0 = work.argmax(axis=1).astype(np.int64, copy=False)
     top = work[rows, i0]
+    if raw_hi is not None:
+        # Past n_samples a row holds NaN (or, against the data model, values to be ignored).
+        bad = np.flatnonzero(np.isnan(top) | (raw_hi < m))
+        if bad.size:
+            clean = np.fmax(work[bad], np.float32(0.0))
+            clean[np.arange(m)[None, :] >= raw_hi[bad, None]] = 0.0
+            i0[bad] = clean.argmax(axis=1)
+            top[bad] = clean[np.arange(bad.size), i0[bad]]
     # Saturated flat top: the run of samples equal to the maximum that starts at the argmax.
     ahead = i0[:, None] + np.arange(1, h + 1)[None, :]
-    flat = (ahead < m) & (work[rows[:, None], np.minimum(ahead, m - 1)] == top[:, None])
+    inside = ahead < (m if raw_hi is None else raw_hi[:, None])
+    flat = inside & (work[rows[:, None], np.minimum(ahead, m - 1)] == top[:, None])
     run = 1 + np.where(flat.all(axis=1), h, np.argmin(flat, axis=1)).astype(np.int64)
     return i0, top, run
 
@@ -542,7 +569,7 @@ def peak_position(pings: PingBatch, spec: FeatureSpec | None = None) -> FloatArr
 
 
 def _features(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> FloatArray:
-    prof = _profile(pings, lo, hi, spec)
+    prof = _profile(pings, lo, hi, spec, allow_raw=True)
     work, step = prof.work, prof.step
     n, m = work.shape
     result = np.empty((n, len(spec.names)), np.float64)
@@ -552,7 +579,7 @@ def _features(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> FloatArr
     rows = np.arange(n)
     half_i = _half_windows(step, prof.metric, spec)
     h = int(half_i.max())
-    i0, top, run = _peaks(work, h)
+    i0, top, run = _peaks(work, h, prof.hi if prof.raw else None)
     peak = top.astype(np.float64)
     centre = i0 + (run - 1) // 2  # the window's centre sample
     frac = ((run - 1) % 2) / 2.0  # the peak position lies this many samples past the centre
@@ -569,7 +596,10 @@ def _features(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> FloatArr
         & (offs[None, :] >= -half_i[:, None])
         & (offs[None, :] <= reach[:, None])
     )
-    x = np.where(inside, work[rows[:, None], np.clip(idx, 0, m - 1)], np.float32(0.0)).astype(np.float64)
+    x = work[rows[:, None], np.clip(idx, 0, m - 1)]
+    if prof.raw:
+        np.fmax(x, np.float32(0.0), out=x)  # the window's NaN and negative values count as 0
+    x = np.where(inside, x, np.float32(0.0)).astype(np.float64)
 
     # Every sum but the width's in one product: raw moments of the offsets from the centre
     # sample and the energies before and after it.

@@ -14,6 +14,7 @@ from sonarlab.errors import ConfigError
 from sonarlab.features import (
     DEFAULT_FEATURES,
     FEATURE_NAMES,
+    FeatureName,
     FeatureSpec,
     Smoothing,
     compute_features,
@@ -507,3 +508,40 @@ def test_resolve_keeps_fixed_values() -> None:
     assert spec.blanking_m == 0.7
     assert spec.blanking_samples == estimate_blanking_samples(b)
     assert FeatureSpec(blanking_m=0.0, blanking_samples=0).resolve(b).blanking_m == 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.sampled_from([DEFAULT_FEATURES, FEATURE_NAMES]))
+def test_nan_negative_and_ignored_samples_are_exactly_zeros(
+    seed: int, names: tuple[FeatureName, ...]
+) -> None:
+    # The profile of the module docstring sets them to 0; the features of a batch holding them
+    # must be those of the same batch with zeros written in, to the last bit (both code paths
+    # of the feature computation, raw and cleaned, meet here).
+    rng = np.random.default_rng(seed)
+    n, width = int(rng.integers(1, 40)), int(rng.integers(3, 80))
+    prof = rng.integers(-40, 256, (n, width)).astype(np.float32)
+    prof[rng.random((n, width)) < 0.05] = np.nan
+    prof[rng.random(n) < 0.2] = -3.0  # no echo at all
+    ns = np.where(rng.random(n) < 0.3, rng.integers(0, width + 1, n), width).astype(np.int32)
+    garbage = rng.random(n) < 0.5  # past n_samples: NaN as the data model says, or not
+    past = np.arange(width)[None, :] >= ns[:, None]
+    prof[past & ~garbage[:, None]] = np.nan
+    clean = np.where(past | np.isnan(prof), np.float32(0.0), np.maximum(prof, np.float32(0.0)))
+    spec = FeatureSpec(names=names, blanking_m=0.0, blanking_samples=0)
+
+    def batch(values: npt.NDArray[np.float32]) -> PingBatch:
+        return PingBatch(
+            t_ns=np.arange(n, dtype=np.int64),
+            raw_angle=np.zeros(n),
+            angle_rad=np.zeros(n),
+            range_start_m=np.zeros(n, np.float32),
+            range_step_m=np.full(n, 0.01, np.float32),
+            n_samples=ns,
+            intensities=values,
+        )
+
+    got = compute_features(batch(prof), spec)
+    want = compute_features(batch(clean.astype(np.float32)), spec)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(peak_position(batch(prof), spec), peak_position(batch(clean), spec))
