@@ -319,16 +319,26 @@ def test_migration_from_schema_version_1(tmp_path: Path) -> None:
         "'manual', 'sonarlab', '0.0.1', '2026-01-01T00:00:03Z', NULL, 0)",
         (SHA,),
     )
+    conn.execute(
+        "INSERT INTO annotations (log_sha256, label_set, t_ns, t_start_ns, t_end_ns, kind, side, annotator, "
+        "source, tool, tool_version, created_at, retracted) VALUES (?, 'bounded', 5000, 1000, 9000, "
+        "'side_only', 'left', 'old', 'manual', 'sonarlab', '0.0.1', '2026-01-01T00:00:04Z', 0)",
+        (SHA,),
+    )
     conn.close()
     with LabelStore(path) as s:
         assert s.schema_version == SCHEMA_VERSION
-        frame = s.labels(SHA)
+        # A label inside the bounds of a v1 revision continues its chain.
+        s.add(SHA, 1_500, side="right", label_set="bounded")
+        assert s.history(SHA, 8_000, "bounded")["revision"].tolist() == [4, 5]
+        assert s.labels(SHA, "bounded")["t_start_ns"].tolist() == [1000]
+        frame = s.labels(SHA, "default")
         assert frame["revision"].tolist() == [2, 3]
         assert frame["side"].tolist() == ["right", "left"]  # filled from the sign for v1 rows
         assert frame["reason"].tolist() == [None, None]
         assert s.history(SHA, 100)["revision"].tolist() == [1, 2]
         s.add(SHA, 100, kind="unusable", reason="bubbles")
-        assert s.labels(SHA)["reason"].tolist() == ["bubbles", None]
+        assert s.labels(SHA, "default")["reason"].tolist() == ["bubbles", None]
     conn = sqlite3.connect(path)
     applied = conn.execute("SELECT version, name FROM schema_migrations ORDER BY version").fetchall()
     assert applied == [(m.version, m.name) for m in MIGRATIONS]
@@ -425,3 +435,18 @@ def test_a_writer_killed_mid_transaction_leaves_the_committed_labels(tmp_path: P
         s.add(SHA, 10_000, kind="absent")
         assert len(s.labels(SHA)) == n + 1
     assert integrity(path) == "ok"
+
+
+def test_a_long_scan_is_found_among_short_ones(store: LabelStore) -> None:
+    long_one = store.add(SHA, 10, side="left", t_start_ns=0, t_end_ns=10**12)
+    for i in range(1, 50):
+        store.add(
+            SHA,
+            2 * 10**12 + i * 100,
+            side="left",
+            t_start_ns=2 * 10**12 + i * 100,
+            t_end_ns=2 * 10**12 + i * 100 + 50,
+        )
+    new = store.add(SHA, 10**12 - 1, side="right")
+    assert store.history(SHA, 5 * 10**11)["revision"].tolist() == [long_one, new]
+    assert len(store.labels(SHA)) == 50

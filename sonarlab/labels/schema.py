@@ -8,7 +8,8 @@ written by a newer sonarlab; it is refused with a clear error, never rewritten.
 
 Version 1 holds the logs and the revisions of labels. Version 2 adds the ``reason`` of a label
 and makes the revisions append-only in the database itself (triggers refuse ``UPDATE`` and
-``DELETE``).
+``DELETE``). Version 3 adds indexes, and a table of the longest scan per log and label set
+(kept by a trigger), so that finding a scan's chain does not read every revision of the log.
 """
 
 from __future__ import annotations
@@ -99,6 +100,39 @@ MIGRATIONS: Final[tuple[Migration, ...]] = (
             CREATE TRIGGER annotations_no_delete BEFORE DELETE ON annotations
             BEGIN
                 SELECT RAISE(ABORT, 'label revisions are append-only: retract the label instead');
+            END
+            """,
+        ),
+    ),
+    Migration(
+        3,
+        "indexes for finding a scan's chain and a known revision",
+        (
+            "CREATE INDEX annotations_bounds ON annotations (log_sha256, label_set, t_start_ns)",
+            "CREATE INDEX annotations_created ON annotations (created_at)",
+            # The longest scan of each log and label set bounds the search for the chain holding
+            # a time to a window of the index; a trigger keeps it as revisions arrive.
+            """
+            CREATE TABLE label_spans (
+                log_sha256 TEXT NOT NULL,
+                label_set TEXT NOT NULL,
+                max_span_ns INTEGER NOT NULL,
+                PRIMARY KEY (log_sha256, label_set)
+            )
+            """,
+            """
+            INSERT INTO label_spans (log_sha256, label_set, max_span_ns)
+            SELECT log_sha256, label_set, max(t_end_ns - t_start_ns) FROM annotations
+            WHERE t_start_ns IS NOT NULL GROUP BY log_sha256, label_set
+            """,
+            """
+            CREATE TRIGGER annotations_span AFTER INSERT ON annotations
+            WHEN NEW.t_start_ns IS NOT NULL
+            BEGIN
+                INSERT INTO label_spans (log_sha256, label_set, max_span_ns)
+                VALUES (NEW.log_sha256, NEW.label_set, NEW.t_end_ns - NEW.t_start_ns)
+                ON CONFLICT (log_sha256, label_set)
+                DO UPDATE SET max_span_ns = max(max_span_ns, excluded.max_span_ns);
             END
             """,
         ),

@@ -624,11 +624,18 @@ class LabelStore:
             "SELECT * FROM annotations AS a WHERE a.log_sha256 = ? AND a.label_set = ? "
             "AND NOT EXISTS (SELECT 1 FROM annotations AS b WHERE b.supersedes = a.id) "
         )
+        span = self._conn.execute(
+            "SELECT max_span_ns FROM label_spans WHERE log_sha256 = ? AND label_set = ?", (sha256, label_set)
+        ).fetchone()
         rows = self._conn.execute(
-            heads + "AND ((a.t_start_ns IS NOT NULL AND ? BETWEEN a.t_start_ns AND a.t_end_ns) "
-            "OR (a.t_start_ns IS NULL AND a.t_ns = ?)) ORDER BY a.id",
-            (sha256, label_set, t_ns, t_ns),
+            heads + "AND a.t_start_ns IS NULL AND a.t_ns = ? ORDER BY a.id", (sha256, label_set, t_ns)
         ).fetchall()
+        if span is not None:
+            # Bounds that hold t_ns start at most the longest stored span before it.
+            rows += self._conn.execute(
+                heads + "AND a.t_start_ns BETWEEN ? AND ? AND a.t_end_ns >= ? ORDER BY a.id",
+                (sha256, label_set, max(t_ns - int(span[0]), -(2**63)), t_ns, t_ns),
+            ).fetchall()
         if not rows and t_start_ns is not None:
             rows = self._conn.execute(
                 heads + "AND a.t_ns BETWEEN ? AND ? ORDER BY a.id", (sha256, label_set, t_start_ns, t_end_ns)
