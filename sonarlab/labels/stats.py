@@ -89,6 +89,8 @@ def pair_labels(a: pd.DataFrame, b: pd.DataFrame) -> list[tuple[int, int]]:
 
     Each label of ``a`` pairs with at most one of ``b`` (the first that matches, in time order).
     """
+    import pandas as pd  # noqa: PLC0415
+
     pairs: list[tuple[int, int]] = []
     used: set[int] = set()
     b_by_log: dict[str, list[int]] = {}
@@ -98,7 +100,7 @@ def pair_labels(a: pd.DataFrame, b: pd.DataFrame) -> list[tuple[int, int]]:
     def extent(frame: pd.DataFrame, i: int) -> tuple[int, int]:
         start, end = frame["t_start_ns"].iloc[i], frame["t_end_ns"].iloc[i]
         t = int(frame["t_ns"].iloc[i])
-        if start is None or end is None or start is pd_na() or end is pd_na():
+        if pd.isna(start) or pd.isna(end):
             return t, t
         return int(start), int(end)
 
@@ -115,13 +117,6 @@ def pair_labels(a: pd.DataFrame, b: pd.DataFrame) -> list[tuple[int, int]]:
                 used.add(j)
                 break
     return pairs
-
-
-def pd_na() -> object:
-    """Pandas' missing-value marker (imported lazily)."""
-    import pandas as pd  # noqa: PLC0415
-
-    return pd.NA
 
 
 def agreement(labels: pd.DataFrame, set_a: str, set_b: str) -> Agreement:
