@@ -13,6 +13,9 @@ Example:
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 from sonarlab._version import __version__
 from sonarlab.criterion import BottomModel, CriterionOptions, ScanResult, divergence
 from sonarlab.errors import (
@@ -26,6 +29,7 @@ from sonarlab.errors import (
     UnsupportedFormatError,
     UnsupportedMessageError,
 )
+from sonarlab.evaluate import Evaluation, evaluate  # eager: the function wins over its module's name
 from sonarlab.features import FeatureSpec, compute_features
 from sonarlab.io import Log, open_log
 from sonarlab.io.writers import convert, write_pings
@@ -42,13 +46,33 @@ from sonarlab.types import (
     TopicInfo,
 )
 
+if TYPE_CHECKING:
+    from sonarlab import labels, plot, report, sim
+    from sonarlab.labels import LabelStore
+
+# The later layers load on first use, so ``import sonarlab`` stays quick.
+_LAZY_MODULES = ("labels", "plot", "report", "sim")
+_LAZY_NAMES = {"LabelStore": "sonarlab.labels"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY_MODULES:
+        return importlib.import_module(f"sonarlab.{name}")
+    if name in _LAZY_NAMES:
+        return getattr(importlib.import_module(_LAZY_NAMES[name]), name)
+    msg = f"module 'sonarlab' has no attribute {name!r}"
+    raise AttributeError(msg)
+
+
 __all__ = [
     "BottomModel",
     "ConfigError",
     "CriterionOptions",
     "DataWarning",
+    "Evaluation",
     "FeatureSpec",
     "FieldMapping",
+    "LabelStore",
     "LabelStoreError",
     "Log",
     "LogFormatError",
@@ -72,9 +96,14 @@ __all__ = [
     "compute_features",
     "convert",
     "divergence",
+    "evaluate",
     "fit_bottom",
+    "labels",
     "open_log",
+    "plot",
     "replay",
+    "report",
     "scan_table",
+    "sim",
     "write_pings",
 ]
