@@ -199,3 +199,15 @@ def test_report_command_passes_the_mounting_on(campaign: Campaign, tmp_path: Pat
     # mirrored angles flip every eps against the same labels: the misses become the hits
     assert f"<td>{ev.n_wrong}/{ev.n_evaluated}</td>" in index
     assert "zero=0,direction=-1,unit=deg" in index
+
+
+def test_importing_the_analysis_modules_stays_cheap() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, sonarlab, sonarlab.evaluate, sonarlab.plot, sonarlab.report, sonarlab.cli_eval\n"
+        "print(sorted(m for m in ('matplotlib', 'jinja2', 'distributed', 'dask') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
