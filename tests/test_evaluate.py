@@ -12,6 +12,8 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from sonarlab.errors import ConfigError
 from sonarlab.evaluate import compare, evaluate, spearman, wilson_interval
@@ -454,3 +456,52 @@ def run_cli(*args: str, ok: bool = True) -> str:
         assert result.exit_code != 0, result.output
         assert "Traceback" not in result.output
     return result.output
+
+
+# -- properties -------------------------------------------------------------------------------
+
+
+@given(st.integers(0, 500), st.integers(0, 500))
+def test_wilson_interval_holds_the_estimate(a: int, b: int) -> None:
+    k, n = min(a, b), max(a, b)
+    lo, hi = wilson_interval(k, n)
+    if n == 0:
+        assert math.isnan(lo)
+        assert math.isnan(hi)
+        return
+    assert 0.0 <= lo <= k / n <= hi <= 1.0
+    lo2, hi2 = wilson_interval(2 * k, 2 * n)
+    assert hi2 - lo2 < hi - lo  # more data, a narrower interval
+
+
+@given(
+    st.lists(
+        st.tuples(
+            st.one_of(st.floats(-2, 2), st.just(0.0), st.just(math.nan)),
+            st.sampled_from(["pipe_angle", "side_only", "absent", "unusable", "none"]),
+            st.floats(-30, 30),
+            st.sampled_from(["left", "right", "center"]),
+        ),
+        max_size=25,
+    ),
+    st.floats(0, 5),
+)
+def test_counts_are_consistent_and_flip_with_eps(
+    rows: list[tuple[float, str, float, str]], dead_band_deg: float
+) -> None:
+    eps = [r[0] for r in rows]
+    lab = labels(
+        [
+            (at(k), kind, angle if kind == "pipe_angle" else NAN, side if kind == "side_only" else None)
+            for k, (_, kind, angle, side) in enumerate(rows)
+            if kind != "none"
+        ]
+    )
+    ev = evaluate(results(eps), lab, dead_band_rad=math.radians(dead_band_deg))
+    assert ev.n_correct <= ev.n_evaluated <= ev.n_labelled <= ev.n_scans == len(rows)
+    assert ev.by_angle["n_evaluated"].sum() == ev.n_evaluated
+    assert len(ev.misses) == ev.n_wrong
+    assert sum(ev.reasons().values()) == ev.n_scans
+    flipped = evaluate(results([-e for e in eps]), lab, dead_band_rad=math.radians(dead_band_deg))
+    assert flipped.n_evaluated == ev.n_evaluated
+    assert flipped.n_correct == ev.n_wrong

@@ -156,6 +156,21 @@ def test_report_on_a_local_dask_cluster(campaign: Campaign, tmp_path: Path) -> N
             scheduler=cluster.scheduler_address,
             half_angle_rad=math.radians(30.0),
         )
+        out = run_cli(
+            "report",
+            str(campaign.surveys[1]),
+            "--labels",
+            str(campaign.labels),
+            "--bottom",
+            str(campaign.model),
+            "--out",
+            str(tmp_path / "dask-cli"),
+            "--half-angle",
+            "30",
+            "--scheduler",
+            cluster.scheduler_address,
+        )
+        assert "1 logs, 1 reported" in out
     ev = evaluation_of(campaign, campaign.surveys[1])
     text = index.read_text(encoding="utf-8")
     assert f"<td>{ev.n_correct}/{ev.n_evaluated}</td>" in text
