@@ -6,7 +6,7 @@ Writes the MCAP benchmark log of ``bench_mcap.py`` (ROS2 SonarEcho, zstd chunks)
 model on its first scans, then in the same run times (a) ``mcap`` ``iter_messages()`` without
 decoding, (b) sonarlab's decoded ping stream, (c) ``sonarlab.replay`` over the whole log, and
 prints pings/s and the ratios (c)/(a) (target >= 2) and (c)/(b) (what the criterion adds to
-sonarlab's own reading).
+sonarlab's own reading), by wall time and by CPU time (best of ``--repeat`` runs each).
 """
 
 from __future__ import annotations
@@ -41,15 +41,18 @@ def main() -> None:
         def run_replay() -> int:
             return int(sl.replay(sl.open_log(path), model)["n_pings"].sum())
 
-        n_bare, t_bare, _ = timed(bare, args.repeat, path)
-        n_read, t_read, _ = timed(decoded, args.repeat, path)
-        n_replay, t_replay, _ = timed(run_replay, args.repeat)
+        n_bare, t_bare, c_bare = timed(bare, args.repeat, path)
+        n_read, t_read, c_read = timed(decoded, args.repeat, path)
+        n_replay, t_replay, c_replay = timed(run_replay, args.repeat)
         print(f"{args.pings:,} pings x {args.samples} samples, {path.stat().st_size / 1e6:.0f} MB")
         print(f"{'bare mcap iter_messages':<28} {n_bare / t_bare:>10,.0f} pings/s")
         print(f"{'sonarlab pings()':<28} {n_read / t_read:>10,.0f} pings/s")
         print(f"{'sonarlab replay':<28} {n_replay / t_replay:>10,.0f} pings/s")
         print(f"replay / bare mcap      {t_bare / t_replay * n_replay / n_bare:.2f}  (target >= 2)")
         print(f"replay / sonarlab read  {t_read / t_replay * n_replay / n_read:.2f}")
+        # CPU seconds of this process (all threads): steadier than wall time on a busy machine.
+        print(f"by CPU time: replay / bare {c_bare / c_replay * n_replay / n_bare:.2f}, ", end="")
+        print(f"replay / read {c_read / c_replay * n_replay / n_read:.2f}")
 
 
 if __name__ == "__main__":

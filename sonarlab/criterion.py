@@ -79,6 +79,7 @@ __all__ = [
     "MODEL_FORMAT_VERSION",
     "STATUSES",
     "BottomModel",
+    "CountEvaluation",
     "CriterionOptions",
     "Divergence",
     "Provenance",
@@ -344,6 +345,29 @@ class ScanResult:
         if math.isnan(self.eps_low) or math.isnan(self.eps_high):
             return None
         return bool(self.eps_low > 0 or self.eps_high < 0)
+
+
+_STATUS_CODE: Final[dict[Status, int]] = {status: code for code, status in enumerate(STATUSES)}
+_STATUS_ARRAY: Final = np.array(STATUSES, dtype=object)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CountEvaluation:
+    """The criterion for K scans as columns (:meth:`BottomModel.evaluate_counts`).
+
+    Each attribute is an array of K values, meaning what the :class:`ScanResult` field of the
+    same name means: ``n_pos``, ``n_neg`` (int64), ``d_pos``, ``d_neg``, ``eps``, ``eps_low``,
+    ``eps_high`` (float64), ``status`` (object array of :data:`Status` strings).
+    """
+
+    n_pos: IntArray
+    n_neg: IntArray
+    d_pos: FloatArray
+    d_neg: FloatArray
+    eps: FloatArray
+    status: npt.NDArray[np.object_]
+    eps_low: FloatArray
+    eps_high: FloatArray
 
 
 @dataclass(frozen=True, slots=True)
@@ -749,50 +773,118 @@ class BottomModel:
         provenance = replace(self.provenance, n_adaptations=self.provenance.n_adaptations + 1)
         return replace(self, p1=p1 / p1.sum(), provenance=provenance)
 
+    def evaluate_counts(
+        self,
+        c_pos: npt.ArrayLike,
+        c_neg: npt.ArrayLike,
+        *,
+        scan_index: npt.ArrayLike,
+        complete: npt.ArrayLike,
+        options: CriterionOptions | None = None,
+    ) -> CountEvaluation:
+        """The criterion (eq. 6) for many scans at once, from their half-scan symbol counts.
+
+        The same numbers as :meth:`evaluate_scan` gives scan by scan, vectorized over the scans
+        (only a bootstrap, drawn per scan, loops over them). p1 is this model's: adaptation
+        (``options.adapt_rate``) needs the scans in sequence, so it is not applied here; use
+        :meth:`evaluate_scans` for it.
+
+        Args:
+            c_pos: int[K, L], symbol counts of each scan's positive half (as from
+                :meth:`counts_of`).
+            c_neg: int[K, L], those of its negative half.
+            scan_index: int[K], ``Scan.index`` of each scan (seeds its bootstrap).
+            complete: bool[K], ``Scan.complete`` of each scan.
+            options: Evaluation options; None: the model's ``options``.
+
+        Returns:
+            The columns of the K results.
+
+        Raises:
+            ConfigError: the arrays' shapes do not match or the counts are not over ``L`` symbols.
+        """
+        opts = self.options if options is None else options
+        pos = np.asarray(c_pos, dtype=np.int64)
+        neg = np.asarray(c_neg, dtype=np.int64)
+        index = np.asarray(scan_index, dtype=np.int64)
+        done = np.asarray(complete, dtype=bool)
+        k = index.shape[0]
+        if pos.shape != (k, self.n_symbols) or neg.shape != pos.shape or done.shape != (k,):
+            raise ConfigError(
+                f"evaluate_counts needs counts of shape ({k}, {self.n_symbols}) for {k} scans, got "
+                f"{pos.shape} and {neg.shape} with {done.shape[0]} completeness flags"
+            )
+        return self._score(pos, neg, index, done, opts)
+
+    def _score(
+        self, c_pos: IntArray, c_neg: IntArray, index: IntArray, complete: BoolArray, opts: CriterionOptions
+    ) -> CountEvaluation:
+        """Eq. 6 over the rows of the counts: the one computation of both evaluation paths."""
+        n_pos, n_neg = c_pos.sum(axis=-1), c_neg.sum(axis=-1)
+        few_pos, few_neg = n_pos < opts.min_pings, n_neg < opts.min_pings
+        beta = opts.effective_pseudo_count
+        with np.errstate(divide="ignore", invalid="ignore"):  # an empty half: no distribution
+            d_pos = np.where(few_pos, np.nan, self._divergence(c_pos, opts.divergence, beta))
+            d_neg = np.where(few_neg, np.nan, self._divergence(c_neg, opts.divergence, beta))
+        code = np.select(
+            [few_pos & few_neg, few_pos, few_neg, complete],
+            [_STATUS_CODE["few_pings_both"], _STATUS_CODE["few_pings_pos"], _STATUS_CODE["few_pings_neg"], 0],
+            default=_STATUS_CODE["incomplete"],
+        )
+        low = np.full(index.shape[0], np.nan)
+        high = np.full(index.shape[0], np.nan)
+        if opts.bootstrap > 0:
+            for row in np.flatnonzero(~(few_pos | few_neg)).tolist():
+                low[row], high[row] = self._bootstrap(int(index[row]), c_pos[row], c_neg[row], opts)
+        return CountEvaluation(
+            n_pos=n_pos,
+            n_neg=n_neg,
+            d_pos=d_pos,
+            d_neg=d_neg,
+            eps=d_pos - d_neg,
+            status=_STATUS_ARRAY[code],
+            eps_low=low,
+            eps_high=high,
+        )
+
+    def _bootstrap(
+        self, index: int, c_pos: IntArray, c_neg: IntArray, opts: CriterionOptions
+    ) -> tuple[float, float]:
+        """Percentile interval of eps from multinomial resamples of each half (module docstring)."""
+        n_pos, n_neg = int(c_pos.sum()), int(c_neg.sum())
+        beta = opts.effective_pseudo_count
+        rng = np.random.default_rng([opts.seed, index])
+        star_pos = rng.multinomial(n_pos, c_pos / n_pos, size=opts.bootstrap)
+        star_neg = rng.multinomial(n_neg, c_neg / n_neg, size=opts.bootstrap)
+        reps = self._divergence(star_pos, opts.divergence, beta) - self._divergence(
+            star_neg, opts.divergence, beta
+        )
+        low, high = np.quantile(reps, [(1 - opts.level) / 2, (1 + opts.level) / 2])
+        return float(low), float(high)
+
     def _evaluate(
         self, scan: Scan, opts: CriterionOptions, symbols: IntArray | None = None
     ) -> tuple[ScanResult, IntArray, IntArray]:
         if symbols is None:
             symbols = self.symbols(scan.pings)
         c_pos, c_neg = self._counts(scan.pings, symbols, opts)
-        n_pos, n_neg = int(c_pos.sum()), int(c_neg.sum())
-        few_pos, few_neg = n_pos < opts.min_pings, n_neg < opts.min_pings
-        beta = opts.effective_pseudo_count
-        d_pos = math.nan if few_pos else float(self._divergence(c_pos, opts.divergence, beta))
-        d_neg = math.nan if few_neg else float(self._divergence(c_neg, opts.divergence, beta))
-        status: Status
-        if few_pos and few_neg:
-            status = "few_pings_both"
-        elif few_pos:
-            status = "few_pings_pos"
-        elif few_neg:
-            status = "few_pings_neg"
-        else:
-            status = "ok" if scan.complete else "incomplete"
-        eps = d_pos - d_neg
-        low = high = math.nan
-        if opts.bootstrap > 0 and not (few_pos or few_neg):
-            rng = np.random.default_rng([opts.seed, scan.index])
-            star_pos = rng.multinomial(n_pos, c_pos / n_pos, size=opts.bootstrap)
-            star_neg = rng.multinomial(n_neg, c_neg / n_neg, size=opts.bootstrap)
-            reps = self._divergence(star_pos, opts.divergence, beta) - self._divergence(
-                star_neg, opts.divergence, beta
-            )
-            low, high = (float(v) for v in np.quantile(reps, [(1 - opts.level) / 2, (1 + opts.level) / 2]))
+        scores = self._score(
+            c_pos[None, :], c_neg[None, :], np.array([scan.index]), np.array([scan.complete]), opts
+        )
         result = ScanResult(
             scan_index=scan.index,
             t_start_ns=scan.t_start_ns,
             t_end_ns=scan.t_end_ns,
             n_pings=scan.n_pings,
-            n_pos=n_pos,
-            n_neg=n_neg,
-            d_pos=d_pos,
-            d_neg=d_neg,
-            eps=eps,
-            status=status,
+            n_pos=int(scores.n_pos[0]),
+            n_neg=int(scores.n_neg[0]),
+            d_pos=_scalar(scores.d_pos[0]),
+            d_neg=_scalar(scores.d_neg[0]),
+            eps=_scalar(scores.eps[0]),
+            status=scores.status[0],
             complete=scan.complete,
-            eps_low=low,
-            eps_high=high,
+            eps_low=_scalar(scores.eps_low[0]),
+            eps_high=_scalar(scores.eps_high[0]),
         )
         return result, c_pos, c_neg
 
@@ -919,6 +1011,12 @@ class BottomModel:
                 f"{len(features.names)}"
             )
         return cls(features, quantizer, p1, counts_raw.astype(np.int64), float(alpha), options, provenance)
+
+
+def _scalar(value: np.float64) -> float:
+    """A float, NaN as the one ``math.nan`` object, so that equal results compare equal."""
+    v = float(value)
+    return math.nan if math.isnan(v) else v
 
 
 def _normalize(counts: IntArray) -> FloatArray:

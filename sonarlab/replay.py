@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterable, Iterator
-from dataclasses import asdict, replace
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -19,11 +19,14 @@ from tqdm import tqdm
 from sonarlab.criterion import BottomModel, CriterionOptions, ScanResult
 from sonarlab.errors import ConfigError
 from sonarlab.io.base import Log
-from sonarlab.scans import assemble_scans
+from sonarlab.scans import ScanSpan, assemble_scans, scan_spans
 from sonarlab.types import PingBatch, Scan
 
 if TYPE_CHECKING:
     import pandas as pd
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 
 __all__ = ["RESULT_COLUMNS", "fit_bottom", "parse_scan_range", "replay"]
 
@@ -43,6 +46,32 @@ RESULT_COLUMNS: tuple[str, ...] = (
     "eps_high",
 )
 """Columns of :func:`replay`'s frame, in order."""
+
+_DTYPES: dict[str, type[Any]] = {
+    "scan_index": np.int64,
+    "t_start_ns": np.int64,
+    "t_end_ns": np.int64,
+    "n_pings": np.int64,
+    "eps": np.float64,
+    "d_pos": np.float64,
+    "d_neg": np.float64,
+    "n_pos": np.int64,
+    "n_neg": np.int64,
+    "status": object,
+    "complete": np.bool_,
+    "eps_low": np.float64,
+    "eps_high": np.float64,
+}
+_SPAN_FIELDS: tuple[tuple[str, str], ...] = (
+    ("scan_index", "index"),
+    ("t_start_ns", "t_start_ns"),
+    ("t_end_ns", "t_end_ns"),
+    ("n_pings", "n_pings"),
+    ("complete", "complete"),
+)
+_SCORE_FIELDS: tuple[str, ...] = ("eps", "d_pos", "d_neg", "n_pos", "n_neg", "status", "eps_low", "eps_high")
+_CHUNK_SCANS = 256
+"""Scans evaluated together: enough to amortize numpy's per-call cost, few enough to stream."""
 
 
 def parse_scan_range(text: str) -> tuple[int | None, int | None]:
@@ -135,6 +164,74 @@ class _SymbolStore:
         return held[index - base]
 
 
+class _PingStore:
+    """The angle and symbol of each ping not yet evaluated, by position in the stream.
+
+    Symbols are computed per reader batch; scans need only these two columns, so scan assembly
+    runs on spans (:func:`~sonarlab.scans.scan_spans`) and no scan's intensities are copied.
+    """
+
+    def __init__(self, model: BottomModel) -> None:
+        self.model = model
+        self.chunks: deque[tuple[int, FloatArray, IntArray]] = deque()
+
+    def tag(self, batches: Iterable[PingBatch]) -> Iterator[PingBatch]:
+        k = 0
+        for batch in batches:
+            if len(batch):
+                self.chunks.append((k, batch.angle_rad, self.model.symbols(batch)))
+            yield batch
+            k += len(batch)
+
+    def take(self, positions: IntArray) -> tuple[FloatArray, IntArray]:
+        """Angles and symbols of the pings at ``positions`` (ascending); forgets the pings before."""
+        lo, hi = int(positions[0]), int(positions[-1])
+        while self.chunks[0][0] + self.chunks[0][2].shape[0] <= lo:
+            self.chunks.popleft()
+        held = [c for c in self.chunks if c[0] <= hi]
+        base = held[0][0]
+        if len(held) == 1:
+            angles, symbols = held[0][1], held[0][2]
+        else:
+            angles = np.concatenate([c[1] for c in held])
+            symbols = np.concatenate([c[2] for c in held])
+        at = positions - base
+        return angles[at], symbols[at]
+
+
+def _half_counts(
+    spans: list[ScanSpan], store: _PingStore, opts: CriterionOptions, n_symbols: int
+) -> tuple[IntArray, IntArray]:
+    """Symbol counts of the positive and negative halves of each span, int64[K, L] each."""
+    lengths = np.array([s.n_pings for s in spans], dtype=np.int64)
+    first, last = spans[0].first, spans[-1].last
+    # Spans are disjoint and in order: as many pings as positions means none is left out.
+    if int(lengths.sum()) == last + 1 - first and all(s.keep is None for s in spans):
+        positions = np.arange(first, last + 1, dtype=np.int64)
+    else:
+        positions = np.concatenate(
+            [np.arange(s.first, s.last + 1, dtype=np.int64) if s.keep is None else s.keep for s in spans]
+        )
+    angles, symbols = store.take(positions)
+    m = opts.axis_margin_rad
+    half = np.where(angles > m, 0, np.where(angles < -m, 1, 2))  # positive, negative, on the axis
+    row = np.repeat(np.arange(len(spans), dtype=np.int64), lengths)
+    counts = np.bincount((row * 3 + half) * n_symbols + symbols, minlength=len(spans) * 3 * n_symbols)
+    counts = counts.reshape(len(spans), 3, n_symbols)
+    return counts[:, 0], counts[:, 1]
+
+
+def _chunks(spans: Iterable[ScanSpan], size: int) -> Iterator[list[ScanSpan]]:
+    chunk: list[ScanSpan] = []
+    for span in spans:
+        chunk.append(span)
+        if len(chunk) == size:
+            yield chunk
+            chunk = []
+    if chunk:
+        yield chunk
+
+
 def replay(
     log: Log | Iterable[Scan],
     model: BottomModel,
@@ -160,34 +257,57 @@ def replay(
         One row per scan with the columns of :data:`RESULT_COLUMNS`: ``eps`` > 0 means the pipe
         is to starboard; ``status`` says why eps is NaN where it is (see
         :data:`sonarlab.criterion.STATUSES`). ``attrs`` holds the log's SHA-256 and the model's
-        provenance.
+        provenance. The numbers are exactly those of
+        ``model.evaluate_scans(assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad))``;
+        without adaptation, a log's scans are evaluated a chunk at a time
+        (:meth:`BottomModel.evaluate_counts`), their symbols computed per reader batch.
     """
-    import pandas as pd  # noqa: PLC0415 - pandas is loaded only for tables
-
-    store = _SymbolStore(model)
-    if isinstance(log, Log):
-        scans: Iterable[Scan] = assemble_scans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
-        source = log.sha256()
-        symbols_of = store.symbols_of
-    else:
-        scans, source, symbols_of = log, None, None
-    rows: list[ScanResult] = []
+    opts = model.options if options is None else options
+    columns: dict[str, list[npt.NDArray[Any]]] = {name: [] for name in RESULT_COLUMNS}
     with tqdm(unit=" scans", desc="replay", disable=not progress, delay=1.0, leave=False) as bar:
-        for result in model.evaluate_scans(scans, options, symbols_of=symbols_of):
-            rows.append(result)
-            bar.update()
-    frame = pd.DataFrame([asdict(r) for r in rows], columns=list(RESULT_COLUMNS))
-    frame = frame.astype(
-        {
-            "scan_index": "int64",
-            "t_start_ns": "int64",
-            "t_end_ns": "int64",
-            "n_pings": "int64",
-            "n_pos": "int64",
-            "n_neg": "int64",
-            "complete": "bool",
-        }
-    )
+        if isinstance(log, Log) and opts.adapt_rate == 0:
+            source: str | None = log.sha256()
+            store = _PingStore(model)
+            spans = scan_spans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
+            for chunk in _chunks(spans, _CHUNK_SCANS):
+                c_pos, c_neg = _half_counts(chunk, store, opts, model.n_symbols)
+                meta = {
+                    name: np.array([getattr(s, attr) for s in chunk], dtype=_DTYPES[name])
+                    for name, attr in _SPAN_FIELDS
+                }
+                scores = model.evaluate_counts(
+                    c_pos, c_neg, scan_index=meta["scan_index"], complete=meta["complete"], options=opts
+                )
+                for name, values in meta.items():
+                    columns[name].append(values)
+                for name in _SCORE_FIELDS:
+                    columns[name].append(getattr(scores, name))
+                bar.update(len(chunk))
+        else:
+            if isinstance(log, Log):
+                tags = _SymbolStore(model)
+                scans: Iterable[Scan] = assemble_scans(tags.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
+                source, symbols_of = log.sha256(), tags.symbols_of
+            else:
+                scans, source, symbols_of = log, None, None
+            rows: list[ScanResult] = []
+            for result in model.evaluate_scans(scans, opts, symbols_of=symbols_of):
+                rows.append(result)
+                bar.update()
+            for name in RESULT_COLUMNS:
+                columns[name].append(np.array([getattr(r, name) for r in rows], dtype=_DTYPES[name]))
+    frame = _frame(columns)
     frame.attrs["log_sha256"] = source
     frame.attrs["model"] = model.provenance.to_dict()
     return frame
+
+
+def _frame(columns: dict[str, list[npt.NDArray[Any]]]) -> pd.DataFrame:
+    import pandas as pd  # noqa: PLC0415 - pandas is loaded only for tables
+
+    data = {
+        name: np.concatenate(parts).astype(_DTYPES[name], copy=False) if parts else np.zeros(0, _DTYPES[name])
+        for name, parts in columns.items()
+    }
+    # The status column as pandas would infer it from the strings, also when there are none.
+    return pd.DataFrame(data, columns=list(RESULT_COLUMNS)).astype({"status": "str"})

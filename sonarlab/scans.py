@@ -67,7 +67,7 @@ from __future__ import annotations
 import math
 import operator
 from collections import deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Final, Generic, Literal, TypeVar, cast
 
 import numpy as np
@@ -84,7 +84,7 @@ if TYPE_CHECKING:
 
     from sonarlab.types import AngleUnit, BoundaryReason
 
-__all__ = ["assemble_scans", "scan_table"]
+__all__ = ["ScanSpan", "assemble_scans", "scan_spans", "scan_table"]
 
 _TWO_PI: Final = 2.0 * math.pi
 _ANGLE_SLACK_RAD: Final = 1e-9
@@ -101,6 +101,45 @@ _SWEEP_REASONS: Final[frozenset[BoundaryReason]] = frozenset({"reversal", "wrap"
 
 _T = TypeVar("_T", bound=np.generic)
 FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ScanSpan:
+    """Where a scan lies in the ping stream: a :class:`~sonarlab.types.Scan` without its pings.
+
+    For consumers that keep the per-ping values they need themselves (replay keeps symbols and
+    angles) and so need not have every scan's intensities gathered and copied.
+
+    Attributes:
+        index: ``Scan.index``.
+        first: Position in the stream (0-based, over all pings passed in) of the scan's first
+            ping before any half-angle crop.
+        last: Position of its last ping, likewise (``first <= last``).
+        keep: With a half-angle, int64 positions of the pings the scan keeps (ascending, within
+            ``first .. last``); None: all of ``first .. last``.
+        t_start_ns: ``Scan.t_start_ns``.
+        t_end_ns: ``Scan.t_end_ns``.
+        direction: ``Scan.direction``.
+        complete: ``Scan.complete``.
+        start_reason: ``Scan.start_reason``.
+        end_reason: ``Scan.end_reason``.
+    """
+
+    index: int
+    first: int
+    last: int
+    keep: npt.NDArray[np.int64] | None
+    t_start_ns: int
+    t_end_ns: int
+    direction: Literal[1, -1]
+    complete: bool
+    start_reason: BoundaryReason
+    end_reason: BoundaryReason
+
+    @property
+    def n_pings(self) -> int:
+        """Pings in the scan (after the crop): ``Scan.n_pings``."""
+        return self.last + 1 - self.first if self.keep is None else int(self.keep.shape[0])
 
 
 def assemble_scans(
@@ -149,6 +188,46 @@ def assemble_scans(
         >>> for scan in assemble_scans(log.pings(), math.radians(60)):  # doctest: +SKIP
         ...     print(scan.index, scan.direction, scan.complete, scan.n_pings)
     """
+    assembler = _assembler(
+        half_angle_rad, jitter_rad, max_gap_ns, settings_min_pings, max_lookahead_pings, gather=True
+    )
+    return assembler.run(pings)
+
+
+def scan_spans(
+    pings: Iterable[PingBatch],
+    half_angle_rad: float | None = None,
+    *,
+    jitter_rad: float = math.radians(2.0),
+    max_gap_ns: int | None = None,
+    settings_min_pings: int = 3,
+    max_lookahead_pings: int = 100_000,
+) -> Iterator[ScanSpan]:
+    """The scans of :func:`assemble_scans`, as positions in the ping stream instead of pings.
+
+    Exactly the scans ``assemble_scans`` gives for the same arguments, in the same order, but no
+    scan's pings are gathered: the batches are not held, so memory is the look-ahead's columns
+    only. The pings of span ``s`` are those at stream positions ``s.first .. s.last`` (or
+    ``s.keep``), counting every ping of ``pings`` from 0.
+
+    Args and raises: as for :func:`assemble_scans`.
+    """
+    assembler = _assembler(
+        half_angle_rad, jitter_rad, max_gap_ns, settings_min_pings, max_lookahead_pings, gather=False
+    )
+    return assembler.spans(pings)
+
+
+def _assembler(
+    half_angle_rad: float | None,
+    jitter_rad: float,
+    max_gap_ns: int | None,
+    settings_min_pings: int,
+    max_lookahead_pings: int,
+    *,
+    gather: bool,
+) -> _Assembler:
+    """Check the options of :func:`assemble_scans` (raising ConfigError) and build the driver."""
     if half_angle_rad is not None:
         half_angle_rad = float(half_angle_rad)
         if not 0.0 < half_angle_rad <= math.pi:
@@ -171,14 +250,14 @@ def assemble_scans(
     if max_lookahead_pings < 1:
         msg = f"max_lookahead_pings must be at least 1, got {max_lookahead_pings}"
         raise ConfigError(msg)
-    assembler = _Assembler(
+    return _Assembler(
         half_angle_rad=half_angle_rad,
         jitter_rad=jitter_rad,
         max_gap_ns=max_gap_ns,
         settings_min_pings=settings_min_pings,
         max_lookahead_pings=max_lookahead_pings,
+        gather=gather,
     )
-    return assembler.run(pings)
 
 
 def scan_table(scans: Iterable[Scan]) -> pd.DataFrame:
@@ -587,8 +666,10 @@ class _Assembler:
         max_gap_ns: int | None,
         settings_min_pings: int,
         max_lookahead_pings: int,
+        gather: bool = True,
     ) -> None:
         self._half = half_angle_rad
+        self._gather_pings = gather
         self._jitter = jitter_rad
         self._gap_ns = max_gap_ns
         self._lookahead = max_lookahead_pings
@@ -610,6 +691,23 @@ class _Assembler:
 
     def run(self, pings: Iterable[PingBatch]) -> Iterator[Scan]:
         """Consume ``pings`` and yield the scans."""
+        assert self._gather_pings
+        for span in self.spans(pings):
+            # The batches holding the span's pings are still buffered: _forget runs only after
+            # the consumer of spans() has come back for the next one.
+            yield Scan(
+                index=span.index,
+                t_start_ns=span.t_start_ns,
+                t_end_ns=span.t_end_ns,
+                pings=self._gather(span.first, span.last, span.keep),
+                direction=span.direction,
+                complete=span.complete,
+                start_reason=span.start_reason,
+                end_reason=span.end_reason,
+            )
+
+    def spans(self, pings: Iterable[PingBatch]) -> Iterator[ScanSpan]:
+        """Consume ``pings`` and yield where the scans lie."""
         for batch in pings:
             self._push(batch)
             if self._n - self._done >= _STEP_PINGS:
@@ -659,13 +757,14 @@ class _Assembler:
         cols.k.extend(k)
         cols.ns.extend(batch.n_samples)
         cols.rs.extend(batch.range_step_m)
-        self._batches.append((self._n, batch))
+        if self._gather_pings:
+            self._batches.append((self._n, batch))
         self._n += n
         self._last_t = int(t[-1])
         self._last_a = float(a[-1])
         self._last_k = int(k[-1])
 
-    def _drain(self, *, final: bool) -> Iterator[Scan]:
+    def _drain(self, *, final: bool) -> Iterator[ScanSpan]:
         if self._gap_ns is None:
             if not final and self._n < _GAP_SAMPLE_PINGS:
                 return
@@ -717,7 +816,7 @@ class _Assembler:
         self._motion.advance(cur, target)
         self._done = target
 
-    def _emit_settled(self, frontier: int) -> Iterator[Scan]:
+    def _emit_settled(self, frontier: int) -> Iterator[ScanSpan]:
         start = self._start
         for b in sorted(i for i in self._boundaries if start < i < frontier):
             yield from self._emit(b - 1, self._boundaries[b])
@@ -733,19 +832,19 @@ class _Assembler:
         self._motion.forget_before(start)
         self._cols.trim(max(0, min(start, self._done - 1)))
 
-    def _emit(self, last: int, end_reason: BoundaryReason) -> Iterator[Scan]:
-        """Yield the scan of pings ``_start .. last`` (unless cropped to nothing); move on."""
+    def _emit(self, last: int, end_reason: BoundaryReason) -> Iterator[ScanSpan]:
+        """Yield the span of the scan of pings ``_start .. last`` (unless cropped to nothing); move on."""
         first = self._start
         self._start = last + 1
         cols = self._cols
         b = cols.base
-        keep: npt.NDArray[np.intp] | None = None
+        keep: npt.NDArray[np.int64] | None = None
         if self._half is None:
             lo, hi, count = first, last, last + 1 - first
             complete = self._start_reason in _SWEEP_REASONS and end_reason in _SWEEP_REASONS
         else:
             a = cols.a.used[first - b : last + 1 - b]
-            keep = np.flatnonzero(np.abs(a) <= self._half + _ANGLE_SLACK_RAD)
+            keep = np.flatnonzero(np.abs(a) <= self._half + _ANGLE_SLACK_RAD).astype(np.int64, copy=False)
             if keep.size == 0:
                 return
             lo, hi, count = first + int(keep[0]), first + int(keep[-1]), int(keep.size)
@@ -760,11 +859,13 @@ class _Assembler:
         else:
             u = cols.u.used
             direction = 1 if u[hi - b] - u[lo - b] >= 0 else -1
-        yield Scan(
+        yield ScanSpan(
             index=self._index,
+            first=first,
+            last=last,
+            keep=keep,
             t_start_ns=int(cols.t.used[lo - b]),
             t_end_ns=int(cols.t.used[hi - b]),
-            pings=self._gather(first, last, keep),
             direction=direction,
             complete=complete,
             start_reason=self._start_reason,
@@ -772,7 +873,7 @@ class _Assembler:
         )
         self._index += 1
 
-    def _gather(self, first: int, last: int, keep: npt.NDArray[np.intp] | None) -> PingBatch:
+    def _gather(self, first: int, last: int, keep: npt.NDArray[np.int64] | None) -> PingBatch:
         """The pings ``first .. last`` (only those at the global indices ``keep`` if given)."""
         parts: list[PingBatch] = []
         for start, batch in self._batches:

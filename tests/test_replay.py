@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 from pathlib import Path
 
@@ -151,3 +152,54 @@ def replace_batch(batch: sl.PingBatch, k: int) -> sl.PingBatch:
     from dataclasses import replace
 
     return replace(batch, ping_index=np.arange(len(batch), dtype=np.int64) + 10_000 * k)
+
+
+FIXTURE_LOG = Path(__file__).resolve().parent.parent / "data_fixtures" / "mcap-ros2-sonarecho.mcap"
+
+
+def same_value(got: object, want: object) -> bool:
+    if isinstance(want, float) and math.isnan(want):
+        return isinstance(got, float) and math.isnan(got)
+    return got == want
+
+
+@pytest.mark.parametrize("chunk", [1, 3, 256])
+@pytest.mark.parametrize(
+    ("half", "options"),
+    [
+        (None, None),
+        (math.radians(20), None),
+        (None, sl.CriterionOptions(divergence="js", axis_margin_rad=math.radians(5), min_pings=16)),
+        (math.radians(25), sl.CriterionOptions(divergence="symmetric_kl", bootstrap=40, seed=3, level=0.8)),
+        (None, sl.CriterionOptions(divergence="hellinger", pseudo_count=0.25, min_pings=17)),
+        (math.radians(20), sl.CriterionOptions(adapt_rate=0.05)),
+    ],
+)
+def test_replay_of_a_log_gives_exactly_the_per_scan_results(
+    monkeypatch: pytest.MonkeyPatch, chunk: int, half: float | None, options: sl.CriterionOptions | None
+) -> None:
+    # replay() evaluates chunks of scan spans from symbols computed per reader batch; the plain
+    # path assembles every scan with its intensities and evaluates it alone. Same numbers, bit for bit.
+    monkeypatch.setattr(importlib.import_module("sonarlab.replay"), "_CHUNK_SCANS", chunk)
+    log = sl.open_log(FIXTURE_LOG)
+    model = fit_bottom(log, half_angle_rad=half)
+    table = replay(log, model, half_angle_rad=half, options=options)
+    expected = list(model.evaluate_scans(sl.assemble_scans(log.pings(), half), options))
+    assert len(table) == len(expected) >= 3
+    assert len(set(table["status"])) > 1 or options is None or options.bootstrap
+    for row, result in zip(table.to_dict("records"), expected, strict=True):
+        for name in RESULT_COLUMNS:
+            assert same_value(row[name], getattr(result, name)), (name, row, result)
+    per_scan = replay(list(sl.assemble_scans(log.pings(), half)), model, options=options)
+    assert table.dtypes.to_dict() == per_scan.dtypes.to_dict()
+
+
+def test_replay_of_no_scans_has_the_columns_and_types(logs: tuple[Path, Path]) -> None:
+    bottom, survey = logs
+    model = fit_bottom(sl.open_log(bottom), half_angle_rad=HALF)
+    empty = replay(sl.open_log(survey), model, half_angle_rad=HALF, start_ns=0, stop_ns=1)
+    assert len(empty) == 0
+    assert list(empty.columns) == list(RESULT_COLUMNS)
+    assert empty["eps"].dtype == np.float64
+    assert empty["n_pings"].dtype == np.int64
+    assert empty["complete"].dtype == bool
