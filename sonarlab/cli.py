@@ -10,13 +10,11 @@ from __future__ import annotations
 import functools
 import json
 import math
-import shutil
 import sys
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
-from importlib import resources
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -668,33 +666,34 @@ def replay_cmd(
 )
 @click.pass_context
 def demo(ctx: click.Context, /, out: Path) -> None:
-    """Run sonarlab end to end on bundled data, with no data of your own.
+    """Run the whole of sonarlab on simulated data, with no data of your own.
 
-    This version reads the bundled Ping360-style log and lists its scans. The full demo (coming
-    with the simulator and criterion) will simulate a bottom-only pass and a survey along a pipe,
-    fit the bottom model, load the ground truth as labels, replay the criterion, evaluate it and
-    build the HTML report in --out.
+    Simulates a bottom-only pass and a survey pass along a pipe (written as MCAP), fits the
+    sea-bottom model on the first, loads the simulator's ground truth into a label store, replays
+    the criterion over the survey, evaluates the sign of eps against the labels and builds the
+    HTML report, all in --out. At the end it prints the headline, where each file is, and the
+    commands that redo each step by hand. Takes well under a minute.
 
     \b
     Example:
       sonarlab demo --out /tmp/sonarlab-demo
     """
-    from sonarlab.scans import assemble_scans  # noqa: PLC0415
+    from sonarlab.demo import run_demo  # noqa: PLC0415
 
-    click.echo("sonarlab demo: the full pipeline (simulate, fit the bottom model, label, replay,")
-    click.echo("evaluate, report) arrives with later versions; for now it reads a bundled log.")
-    out.mkdir(parents=True, exist_ok=True)
-    target = out / "demo-ping360.csv"
-    source = resources.files("sonarlab") / "data" / "demo-ping360.csv"
-    with resources.as_file(source) as src:
-        shutil.copyfile(src, target)
-    click.echo(f"\n$ sonarlab info {target}")
-    opened = open_log(target, progress=not ctx.obj["quiet"])
-    click.echo("\n".join(_info_lines(opened.info())))
-    found = list(assemble_scans(opened.pings()))
-    done = sum(s.complete for s in found)
-    click.echo(f"\n$ sonarlab scans {target}")
-    click.echo(f"{len(found)} scans, {done} complete (run the command above for the table)")
+    result = run_demo(out, progress=not ctx.obj["quiet"], echo=click.echo)
+    click.echo(f"\n{result.evaluation.headline()}")
+    click.echo("\nfiles:")
+    for what, path in (
+        ("report", result.report),
+        ("logs", f"{result.bottom_log}, {result.survey_log}"),
+        ("label store", result.store),
+        ("bottom model", result.model),
+        ("eps per scan", result.results),
+    ):
+        click.echo(f"  {what:<13} {path}")
+    click.echo("\neach step by hand:")
+    for command in result.commands:
+        click.echo(f"  {command}")
 
 
 # Commands that live in their own modules; they import the helpers above, so they load last.

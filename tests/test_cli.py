@@ -143,13 +143,6 @@ def test_pings_export_csv_and_parquet(tmp_path: Path) -> None:
     assert pq.read_table(out_pq).num_rows == 20  # one second at 20 Hz
 
 
-def test_demo_reads_the_bundled_log(tmp_path: Path) -> None:
-    out = run("demo", "--out", str(tmp_path / "d"))
-    assert "pings        806" in out
-    assert "11 scans, 9 complete" in out
-    assert (tmp_path / "d" / "demo-ping360.csv").is_file()
-
-
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
