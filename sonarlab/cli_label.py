@@ -59,9 +59,15 @@ def _label_set_option(default: str | None) -> Callable[[F], F]:
     )
 
 
-def _store(path: Path) -> LabelStore:
+def _store(path: Path, *, create: bool = False) -> LabelStore:
+    """Open the store; commands that only read it refuse a missing file rather than create it."""
     from sonarlab.labels import LabelStore  # noqa: PLC0415
 
+    if not create and not path.exists():
+        raise click.ClickException(
+            f"{path}: no label store here; give --store PATH, or create one with "
+            "`sonarlab label import` or `sonarlab label annotate`"
+        )
     return LabelStore(path)
 
 
@@ -157,7 +163,7 @@ def annotate_cmd(
     scans = list(assemble_scans(opened.pings(), None if half_angle is None else math.radians(half_angle)))
     if not scans:
         raise click.ClickException(f"{log}: the log holds no scans to annotate")
-    with _store(store_path) as store:
+    with _store(store_path, create=True) as store:
         sha = store.register_log(opened)
         ann = Annotator(store, scans, sha, label_set=label_set, annotator=annotator)
         ann.position = min(max(start_scan, 0), len(scans) - 1)
@@ -209,7 +215,7 @@ def import_cmd(
     from sonarlab.labels.transfer import import_csv  # noqa: PLC0415
 
     opened = None if log_path is None else _open(ctx, log_path, **options)
-    with _store(store_path) as store:
+    with _store(store_path, create=True) as store:
         if file.suffix.lower() == ".json":
             report = store.import_json(file)
         else:

@@ -94,3 +94,16 @@ def test_errors_are_one_line(tmp_path: Path) -> None:
     conn.close()
     out = run("label", "list", "ab" * 32, "--store", str(store), ok=False)
     assert "schema version 99, newer than" in out
+
+
+def test_reading_commands_do_not_create_a_store(tmp_path: Path) -> None:
+    missing = tmp_path / "typo.db"
+    for args in (
+        ["label", "list", "ab" * 32],
+        ["label", "history", "ab" * 32, "--t-ns", "1"],
+        ["label", "stats"],
+        ["label", "export", "-o", str(tmp_path / "x.csv")],
+    ):
+        out = run(*args, "--store", str(missing), ok=False)
+        assert "typo.db: no label store here" in out
+    assert not missing.exists()

@@ -450,3 +450,32 @@ def test_a_long_scan_is_found_among_short_ones(store: LabelStore) -> None:
     new = store.add(SHA, 10**12 - 1, side="right")
     assert store.history(SHA, 5 * 10**11)["revision"].tolist() == [long_one, new]
     assert len(store.labels(SHA)) == 50
+
+
+def _opener(path: str, i: int, barrier: Any) -> None:
+    barrier.wait()
+    with LabelStore(path, timeout_s=60) as s:
+        s.add(SHA, i, side="left")
+
+
+def test_processes_creating_one_store_at_once_migrate_it_once(tmp_path: Path) -> None:
+    ctx = mp.get_context("spawn")
+    for trial in range(2):
+        path = tmp_path / f"fresh{trial}.db"
+        barrier = ctx.Barrier(4)
+        procs = [ctx.Process(target=_opener, args=(str(path), i, barrier)) for i in range(4)]
+        for p in procs:
+            p.start()
+        for p in procs:
+            p.join()
+        assert [p.exitcode for p in procs] == [0] * 4
+        with LabelStore(path) as s:
+            assert sorted(s.labels(SHA)["t_ns"].tolist()) == [0, 1, 2, 3]
+        conn = sqlite3.connect(path)
+        assert conn.execute("SELECT count(*) FROM schema_migrations").fetchone()[0] == SCHEMA_VERSION
+        conn.close()
+
+
+def test_a_store_in_a_missing_folder_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(LabelStoreError, match=r"cannot open the label store.*check that its folder exists"):
+        LabelStore(tmp_path / "no" / "such" / "labels.db")
