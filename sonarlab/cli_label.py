@@ -8,7 +8,6 @@ Each opens the label store (``--store``, default ``./labels.db``), calls one fun
 
 from __future__ import annotations
 
-import functools
 import math
 import re
 from collections.abc import Callable
@@ -33,20 +32,16 @@ _SHA256 = re.compile(r"[0-9a-fA-F]{64}")
 _NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template"}
 
 
-def _store_option(func: F) -> F:
-    @click.option(
+def _store_option(*, creates: bool) -> Callable[[F], F]:
+    return click.option(
         "--store",
         "store_path",
         type=click.Path(dir_okay=False, path_type=Path),
         default=DEFAULT_STORE,
         show_default=True,
-        help="The label store (an SQLite file; created when missing).",
+        help="The label store (an SQLite file"
+        + ("; created when missing)." if creates else ", which must exist)."),
     )
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        return func(*args, **kwargs)
-
-    return wrapper  # type: ignore[return-value]
 
 
 def _label_set_option(default: str | None) -> Callable[[F], F]:
@@ -120,7 +115,7 @@ def label() -> None:
 
 @label.command("annotate")
 @click.argument("log", type=click.Path(path_type=Path))
-@_store_option
+@_store_option(creates=True)
 @_label_set_option("default")
 @click.option("--annotator", help="Your name in the labels (default: $USER).")
 @click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
@@ -180,7 +175,7 @@ def annotate_cmd(
     type=click.Path(path_type=Path),
     help="The log the labels refer to (rows are matched to its scans); not needed for a history export.",
 )
-@_store_option
+@_store_option(creates=True)
 @_label_set_option(None)
 @click.option("--annotator", help="Annotator of rows without an annotator cell (default: $USER).")
 @click.option(
@@ -245,7 +240,7 @@ def import_cmd(
     required=True,
     help="Output file: .csv or .json (every revision, readable back with `sonarlab label import`).",
 )
-@_store_option
+@_store_option(creates=False)
 def export_cmd(output: Path, store_path: Path) -> None:
     """Export the whole store, every revision with its links, to CSV or JSON.
 
@@ -263,7 +258,7 @@ def export_cmd(output: Path, store_path: Path) -> None:
 
 @label.command("list")
 @click.argument("log")
-@_store_option
+@_store_option(creates=False)
 @_label_set_option(None)
 @click.option(
     "--format",
@@ -301,7 +296,7 @@ def list_cmd(
 @label.command("history")
 @click.argument("log")
 @click.option("--t-ns", "t_ns", type=int, required=True, help="A time inside the scan (ns since the epoch).")
-@_store_option
+@_store_option(creates=False)
 @_label_set_option(None)
 @_log_options
 @click.pass_context
@@ -327,7 +322,7 @@ def history_cmd(
 
 
 @label.command("stats")
-@_store_option
+@_store_option(creates=False)
 @click.option(
     "--compare",
     nargs=2,
