@@ -10,7 +10,6 @@ from __future__ import annotations
 import functools
 import json
 import math
-import sys
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -698,6 +697,3 @@ def demo(ctx: click.Context, /, out: Path) -> None:
 
 # Commands that live in their own modules; they import the helpers above, so they load last.
 from sonarlab import cli_eval, cli_label, cli_sim  # noqa: E402, F401
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
