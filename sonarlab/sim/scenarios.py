@@ -136,7 +136,7 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("n_samples", 500, "samples per ping", minimum=8, maximum=100_000),
         _p("skew_deg", 0.0, "scan plane rotation about the vertical, degrees", minimum=-45.0, maximum=45.0),
         _p("roll_deg", 0.0, "roll offset of the head, degrees (+ starboard)", minimum=-45.0, maximum=45.0),
-        _p("speckle_looks", 2.0, "gamma speckle shape (larger: smoother)", minimum=0.0, open_min=True),
+        _p("speckle_looks", 4.0, "gamma speckle shape (larger: smoother)", minimum=0.0, open_min=True),
         _p("noise_level", 2.0, "additive Rayleigh noise scale, intensity units", minimum=0.0),
         # vehicle
         _p("altitude_m", 2.0, "sonar height above the seabed, m", minimum=0.0, open_min=True),
@@ -151,6 +151,13 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("kp", 0.64, "proportional gain of the PD law, 1/m per nat"),
         _p("kd", 4.0, "derivative gain of the PD law, 1/m per nat"),
         _p(
+            "eps_scale",
+            0.2,
+            "eps is multiplied by this before the PD law (the paper's gains assume a flatter eps)",
+            minimum=0.0,
+            open_min=True,
+        ),
+        _p(
             "controller_sign",
             1,
             "+1: the paper's controller; -1: inverted (must fail)",
@@ -158,7 +165,7 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
             maximum=1,
         ),
         _p("control_rate_hz", 10.0, "yaw-rate loop rate, Hz", minimum=0.0, open_min=True),
-        _p("thruster_tau_s", 0.5, "thruster time constant, s", minimum=0.0),
+        _p("thruster_tau_s", 0.2, "thruster time constant, s", minimum=0.0),
         _p("yaw_rate_gain", 1.0, "yaw-rate loop proportional gain", minimum=0.0),
         _p("max_yaw_rate_dps", 10.0, "yaw-rate saturation, degrees/s", minimum=0.0, open_min=True),
         _p("n_symbols", 8, "closed loop: symbols L of the bottom model", minimum=2, maximum=256),
@@ -175,6 +182,7 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("burial", 0.0, "fraction of the pipe diameter below the seabed", minimum=0.0, maximum=0.95),
         _p("pipe_length_m", 200.0, "pipe length from its start 5 m behind the vehicle, m", minimum=1.0),
         _p("turn_at_m", 15.0, "right-angle: x of the turn, m"),
+        _p("turn_radius_m", 5.0, "right-angle: radius of the turn's arc (0: sharp corner), m", minimum=0.0),
         _p("turn_direction", 1, "right-angle: +1 turn to starboard, -1 to port", minimum=-1, maximum=1),
         _p("curve_amplitude_m", 1.0, "s-curve amplitude, m", minimum=0.0),
         _p("curve_wavelength_m", 30.0, "s-curve wavelength, m", minimum=0.0, open_min=True),
@@ -186,7 +194,7 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("slope_azimuth_deg", 90.0, "direction the seabed rises towards, degrees from north"),
         _p("seabed_reflectivity", 90.0, "seabed echo amplitude, intensity units", minimum=0.0),
         _p("seabed_rise_m", 0.03, "seabed echo leading edge, m", minimum=0.0, open_min=True),
-        _p("seabed_decay_m", 0.12, "seabed echo trailing decay length, m", minimum=0.0, open_min=True),
+        _p("seabed_decay_m", 0.15, "seabed echo trailing decay length, m", minimum=0.0, open_min=True),
         _p("seabed_roughness", 0.35, "seabed texture: std of the log amplitude", minimum=0.0),
         _p("change_start_m", math.inf, "distance along the pipe where the seabed change begins, m"),
         _p(
@@ -196,7 +204,7 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
             choices=("left", "right"),
         ),
         _p("change_reflectivity", 140.0, "changed seabed echo amplitude, intensity units", minimum=0.0),
-        _p("change_decay_m", 0.07, "changed seabed decay length, m", minimum=0.0, open_min=True),
+        _p("change_decay_m", 0.09, "changed seabed decay length, m", minimum=0.0, open_min=True),
         _p("change_roughness", 0.5, "changed seabed texture: std of the log amplitude", minimum=0.0),
     ]
 )
@@ -228,17 +236,29 @@ SCENARIOS: Final[dict[str, Scenario]] = {
         Scenario(
             "straight",
             "closed-loop tracking of a straight pipe from a lateral offset (Figs. 10-11)",
-            {"closed_loop": True, "duration_s": 180.0, "initial_offset_m": 0.5},
+            {"closed_loop": True, "duration_s": 180.0, "half_angle_deg": 10.0, "initial_offset_m": 0.3},
         ),
         Scenario(
             "right-angle",
             "closed-loop tracking of a pipe with a 90 degree turn (Figs. 12-13)",
-            {"closed_loop": True, "duration_s": 240.0, "pipe_path": "right-angle", "initial_offset_m": 0.2},
+            {
+                "closed_loop": True,
+                "duration_s": 240.0,
+                "half_angle_deg": 10.0,
+                "pipe_path": "right-angle",
+                "initial_offset_m": 0.2,
+            },
         ),
         Scenario(
             "seafloor-change",
             "closed-loop tracking with the seabed changing on one side of the pipe (Figs. 14-15)",
-            {"closed_loop": True, "duration_s": 240.0, "initial_offset_m": 0.2, "change_start_m": 12.5},
+            {
+                "closed_loop": True,
+                "duration_s": 240.0,
+                "half_angle_deg": 10.0,
+                "initial_offset_m": 0.2,
+                "change_start_m": 12.5,
+            },
         ),
         Scenario(
             "survey",
@@ -419,6 +439,7 @@ def _scene(p: Mapping[str, Any]) -> Scene:
         length_m=p["pipe_length_m"],
         turn_at_m=p["turn_at_m"],
         turn_direction=1 if p["turn_direction"] >= 0 else -1,
+        turn_radius_m=p["turn_radius_m"],
         curve_amplitude_m=p["curve_amplitude_m"],
         curve_wavelength_m=p["curve_wavelength_m"],
     )
@@ -592,7 +613,7 @@ def _closed_loop(
     vehicle = YawRateVehicle(
         veh_cfg, x=0.0, y=-float(p["initial_offset_m"]), yaw=math.radians(p["initial_heading_deg"])
     )
-    ctrl = PDController(p["kp"], p["kd"], float(p["controller_sign"]))
+    ctrl = PDController(p["kp"] * p["eps_scale"], p["kd"] * p["eps_scale"], float(p["controller_sign"]))
     dt = 1.0 / sonar.ping_rate_hz
     starts, stops = scan_bounds(n_pings, sonar)
     cols = np.empty((6, n_pings))  # x, y, yaw, rate, altitude, kappa

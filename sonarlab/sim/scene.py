@@ -248,6 +248,7 @@ def pipe_path(
     length_m: float,
     turn_at_m: float = 20.0,
     turn_direction: int = 1,
+    turn_radius_m: float = 0.0,
     curve_amplitude_m: float = 1.0,
     curve_wavelength_m: float = 20.0,
     start_x_m: float = -5.0,
@@ -261,6 +262,8 @@ def pipe_path(
         length_m: Total length in metres (from ``start_x_m``).
         turn_at_m: x (m) of the right-angle turn.
         turn_direction: +1 turn towards east (starboard of a vehicle going north), -1 west.
+        turn_radius_m: Radius of the turn's arc in metres (0: a sharp corner); the arc is tangent
+            to both legs, which would meet at ``(turn_at_m, 0)``.
         curve_amplitude_m: S-curve amplitude in metres.
         curve_wavelength_m: S-curve wavelength in metres.
         start_x_m: x (m) of the first vertex.
@@ -275,6 +278,9 @@ def pipe_path(
         return np.array([[start_x_m, 0.0], [end, 0.0]])
     if name == "right-angle":
         rest = max(end - turn_at_m, 1.0)
-        return np.array([[start_x_m, 0.0], [turn_at_m, 0.0], [turn_at_m, turn_direction * rest]])
+        r = min(max(turn_radius_m, 0.0), turn_at_m - start_x_m, rest)
+        phi = np.linspace(0.0, 0.5 * math.pi, max(2, int(r / 0.1)) + 1) if r > 0 else np.zeros(1)
+        arc = np.column_stack([turn_at_m - r + r * np.sin(phi), turn_direction * r * (1.0 - np.cos(phi))])
+        return np.vstack([[start_x_m, 0.0], arc, [turn_at_m, turn_direction * rest]])
     xs = np.linspace(start_x_m, end, max(int(length_m / 0.1), 2) + 1)
     return np.column_stack([xs, curve_amplitude_m * np.sin(2 * math.pi * xs / curve_wavelength_m)])

@@ -43,7 +43,7 @@ class VehicleConfig:
     surge_mps: float = 0.15
     altitude_m: float = 2.0
     control_rate_hz: float = 10.0
-    thruster_tau_s: float = 0.5
+    thruster_tau_s: float = 0.2
     yaw_rate_gain: float = 1.0
     max_yaw_rate_rps: float = math.radians(10.0)
 
