@@ -113,6 +113,8 @@ def test_default_annotator_is_the_user(store: LabelStore, monkeypatch: pytest.Mo
         ({"side": "left", "t_start_ns": 200, "t_end_ns": 300}, "outside its scan's bounds"),
         ({"side": "left", "scan_index": -1}, "must not be negative"),
         ({"side": "left", "t_ns": 1.5}, "t_ns must be an integer"),
+        ({"side": "left", "note": "a\x00b"}, "must not hold NUL"),
+        ({"side": "left", "annotator": 7}, "annotator must be text"),
     ],
 )
 def test_bad_labels_are_refused(store: LabelStore, kwargs: dict[str, Any], match: str) -> None:
@@ -479,3 +481,17 @@ def test_processes_creating_one_store_at_once_migrate_it_once(tmp_path: Path) ->
 def test_a_store_in_a_missing_folder_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(LabelStoreError, match=r"cannot open the label store.*check that its folder exists"):
         LabelStore(tmp_path / "no" / "such" / "labels.db")
+
+
+def test_values_taken_from_a_frame_are_accepted(store: LabelStore) -> None:
+    frame = pd.DataFrame(
+        {"t": pd.array([5], dtype="Int64"), "a": [np.float64(-0.1)], "c": pd.array([pd.NA], dtype="Float64")}
+    )
+    store.add(SHA, frame["t"].iloc[0], pipe_angle_rad=frame["a"].iloc[0], confidence=frame["c"].iloc[0])
+    store.add(SHA, frame.iloc[0]["t"], side="left", note=float("nan"))  # type: ignore[arg-type]
+    got = store.labels(SHA).iloc[0]
+    assert (got["t_ns"], got["side"], got["note"], got["kind"]) == (5, "left", None, "side_only")
+    assert math.isnan(got["confidence"])
+    assert len(store.history(SHA, 5)) == 2
+    with pytest.raises(LabelStoreError, match="t_ns must be an integer"):
+        store.add(SHA, float(1_780_308_000_000_000_001), side="left")  # type: ignore[arg-type]

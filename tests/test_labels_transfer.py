@@ -179,6 +179,7 @@ def test_export_then_import_keeps_labels_and_history(store: LabelStore, demo: Lo
     store.add(sha, T0 + 3 * S, pipe_angle_rad=-0.123456789012345678, confidence=1 / 3)
     store.retract(sha, T0 + 3 * S)
     store.add(sha, T0 + 9 * S, kind="unusable", reason="bubbles", label_set="ß pass")
+    store.add(sha, T0 + 20 * S, side="left", annotator="carriage\rreturn", note="a\r\nb\rc")
     for suffix in ("csv", "json"):
         out = tmp_path / f"labels.{suffix}"
         (store.export_csv if suffix == "csv" else store.export_json)(out)
@@ -190,7 +191,7 @@ def test_export_then_import_keeps_labels_and_history(store: LabelStore, demo: Lo
     assert header.split(",") == list(EXPORT_COLUMNS)
     doc = json.loads((tmp_path / "labels.json").read_text())
     assert doc["format"] == "sonarlab-labels"
-    assert [r["retracted"] for r in doc["revisions"]] == [False, False, True, False]
+    assert [r["retracted"] for r in doc["revisions"]] == [False, False, True, False, False]
 
 
 def test_importing_a_history_twice_adds_nothing(store: LabelStore, tmp_path: Path) -> None:

@@ -26,6 +26,7 @@ without bounds that continues a chain inherits the bounds of the head it superse
 from __future__ import annotations
 
 import math
+import operator
 import os
 import re
 import sqlite3
@@ -35,7 +36,9 @@ from dataclasses import dataclass, fields
 from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Final, Literal, Self, get_args
+from typing import TYPE_CHECKING, Any, Final, Literal, Self, SupportsIndex, get_args
+
+import numpy as np
 
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
@@ -107,6 +110,8 @@ _SHA256 = re.compile(r"[0-9a-f]{64}")
 _INT_COLUMNS: Final = ("t_ns", "scan_index", "t_start_ns", "t_end_ns", "supersedes")
 _FLOAT_COLUMNS: Final = ("pipe_angle_rad", "confidence")
 _ANGLE_LIMIT: Final = math.pi + 1e-9
+_EXACT_FLOAT_INT: Final = 2**53
+"""Integers up to this size survive a float64 exactly; times in ns since 1970 do not."""
 
 
 def default_annotator() -> str:
@@ -156,12 +161,14 @@ class Revision:
 
 
 def _text(name: str, value: object, *, required: bool) -> str | None:
-    if value is None:
+    if _missing(value) or (isinstance(value, float) and math.isnan(value)):
         if required:
             raise LabelStoreError(f"{name} is required")
         return None
     if not isinstance(value, str):
         raise LabelStoreError(f"{name} must be text, got {value!r}")
+    if "\x00" in value:
+        raise LabelStoreError(f"{name} must not hold NUL characters, got {value!r}")
     value = value.strip()
     if not value:
         if required:
@@ -170,19 +177,30 @@ def _text(name: str, value: object, *, required: bool) -> str | None:
     return value
 
 
+def _missing(value: object) -> bool:
+    """None, or pandas' missing markers (values taken from a DataFrame)."""
+    return value is None or type(value).__name__ in ("NAType", "NaTType")
+
+
 def _integer(name: str, value: object) -> int | None:
-    if value is None:
+    if _missing(value):
         return None
-    if isinstance(value, bool) or not hasattr(value, "__index__"):
+    if isinstance(value, float | np.floating):
+        number = float(value)
+        # An integer that went through a float column is taken while it is still exact.
+        if not (number.is_integer() and abs(number) <= _EXACT_FLOAT_INT):
+            raise LabelStoreError(f"{name} must be an integer, got {value!r}")
+        return int(number)
+    if isinstance(value, bool) or not isinstance(value, SupportsIndex):
         raise LabelStoreError(f"{name} must be an integer, got {value!r}")
-    result = int(value)
+    result = operator.index(value)
     if not -(2**63) <= result < 2**63:
         raise LabelStoreError(f"{name} = {result} does not fit in 64 bits")
     return result
 
 
 def _real(name: str, value: object) -> float | None:
-    if value is None:
+    if _missing(value):
         return None
     try:
         result = float(value)  # type: ignore[arg-type]

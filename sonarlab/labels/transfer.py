@@ -742,7 +742,8 @@ def export_csv(store: LabelStore, path: str | os.PathLike[str]) -> int:
     rows = list(_history_rows(store))
 
     def write(f: Any) -> None:
-        writer = csv.writer(f, lineterminator="\n")
+        # CRLF: the writer quotes a field holding a character of the terminator, so a bare \r too.
+        writer = csv.writer(f, lineterminator="\r\n")
         writer.writerow(EXPORT_COLUMNS)
         for rec in rows:
             writer.writerow(["" if rec[c] is None else _text_of(rec[c]) for c in EXPORT_COLUMNS])
