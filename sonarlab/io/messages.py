@@ -30,6 +30,7 @@ both are kept (``PingBatch.log_time_ns``).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -151,22 +152,22 @@ def make_typestore(dialect: Dialect, definitions: dict[str, str] | None = None) 
     Raises:
         UnsupportedMessageError: an embedded definition does not parse.
     """
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore  # noqa: PLC0415
+    from rosbags.typesys import Stores, get_typestore  # noqa: PLC0415
 
     store = get_typestore(Stores.ROS1_NOETIC if dialect == "ros1" else Stores.ROS2_HUMBLE)
     standard = set(store.fielddefs)
     embedded: dict[str, Any] = {}
     for name, text in (definitions or {}).items():
         try:
-            types = get_types_from_msg(text, normalize_type(name))
+            types = _parsed(text, normalize_type(name))
         except Exception as err:  # rosbags raises several parser errors
             msg = f"the embedded definition of {name} does not parse ({err})"
             raise UnsupportedMessageError(msg, hint="the log's schema is damaged or not a ROS .msg") from err
-        for key, value in types.items():
+        for key, value in types:
             embedded.setdefault(key, value)
     builtin: dict[str, Any] = {}
     for name, (text, _deps) in _DEFINITIONS.items():
-        builtin.update(get_types_from_msg(text, name))
+        builtin.update(_parsed(text, name))
     # The log's own definitions (and their dependencies) replace sonarlab's built-in ones, e.g. a
     # driver version with one more field; the distribution's standard types stay unless the log
     # names one as a message type.
@@ -180,6 +181,18 @@ def make_typestore(dialect: Dialect, definitions: dict[str, str] | None = None) 
             msg, hint="the log's schema is damaged or from another ROS version"
         ) from err
     return store
+
+
+@functools.lru_cache(maxsize=256)
+def _parsed(text: str, name: str) -> tuple[tuple[str, Any], ...]:
+    """The types a ``.msg`` text defines, parsed once per process.
+
+    Opening a log parses the same built-in and embedded definitions again and again, and
+    rosbags' parser is slow.
+    """
+    from rosbags.typesys import get_types_from_msg  # noqa: PLC0415
+
+    return tuple(get_types_from_msg(text, name).items())
 
 
 def message_definition(typename: str, dialect: Dialect) -> str:

@@ -77,6 +77,7 @@ from __future__ import annotations
 
 import bz2
 import errno
+import functools
 import json
 import re
 import shutil
@@ -98,6 +99,7 @@ from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
 from sonarlab.io.extra import Extra, check_topics, dumps
 from sonarlab.io.messages import (
     Adapter,
+    Dialect,
     MessageDecoder,
     WriteType,
     adapter_for,
@@ -733,7 +735,7 @@ class Rosbag1Log(_BagLog):
         conns = sorted(self._layout.connections.values(), key=lambda c: c.id)
         # std_msgs/String of the metadata topic is a standard type: its (possibly damaged) copy is not needed.
         definitions = {c.msgtype: c.msgdef for c in conns if c.msgdef and c.topic != METADATA_TOPIC}
-        self._typestore = make_typestore("ros1", definitions)
+        self._typestore = _typestore("ros1", tuple(sorted(definitions.items())))
         topics = list(dict.fromkeys((c.topic, c.msgtype) for c in conns))
         self._choose(topics, self._typestore)
         self._conn_ids = frozenset(
@@ -1369,6 +1371,43 @@ class _Database(sqlite3.Connection):
             self.scratch = None
 
 
+@dataclass(frozen=True, slots=True)
+class _RowBlock:
+    """Fetched rows of a ROS2 sqlite3 bag: their data joined, lengths, log times and row ids."""
+
+    data: bytes
+    lengths: npt.NDArray[np.int64]
+    t_log: npt.NDArray[np.int64]
+    ids: tuple[int, ...]
+
+
+def _sqlite_batch(
+    blocks: list[_RowBlock], db: Path
+) -> tuple[Packed, npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]:
+    """Messages (in place in one buffer), log times and a locator of rows of fetched blocks."""
+    data = blocks[0].data if len(blocks) == 1 else b"".join([b.data for b in blocks])
+    lengths = np.concatenate([b.lengths for b in blocks])
+    ends = np.cumsum(lengths)
+    ids = [i for b in blocks for i in b.ids]
+
+    def where(i: int) -> tuple[str, int | None]:
+        return f"in row id {ids[i]} of {db.name}", None
+
+    raw = Packed(np.frombuffer(data, dtype=np.uint8), ends - lengths, ends)
+    return raw, np.concatenate([b.t_log for b in blocks]), where
+
+
+@functools.lru_cache(maxsize=16)
+def _typestore(dialect: Dialect, definitions: tuple[tuple[str, str], ...]) -> Any:
+    """The typestore of a bag's definitions ``(type, .msg text)``; built once per set of them.
+
+    Bags from one recorder share their definitions, and building a store (rosbags generates a
+    class per type) costs as much as reading thousands of messages. The store is not changed
+    after it is built.
+    """
+    return make_typestore(dialect, dict(definitions))
+
+
 def _files_sha256(files: Sequence[Path]) -> tuple[str, int]:
     import hashlib  # noqa: PLC0415
 
@@ -1432,7 +1471,7 @@ class Rosbag2Log(_BagLog):
         self._layout = self._resolve()
         topics, definitions = self._read_topics()
         self._bag_topics = topics
-        self._typestore = make_typestore("ros2", definitions)
+        self._typestore = _typestore("ros2", tuple(sorted(definitions.items())))
         self._choose([(t.name, t.msgtype) for t in topics], self._typestore)
         chosen = next(t for t in topics if t.name == self._topic_name)
         if chosen.serialization != "cdr":
@@ -1831,7 +1870,7 @@ class Rosbag2Log(_BagLog):
 
     def _sqlite_batches(
         self,
-    ) -> Iterator[tuple[Sequence[bytes], npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]]:
+    ) -> Iterator[tuple[Packed, npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]]:
         for db in self._layout.files:
             tid = self._chosen.ids.get(db)
             if tid is None:
@@ -1845,14 +1884,17 @@ class Rosbag2Log(_BagLog):
                 continue
             reported = len(self._problems)
             try:
-                pending: list[Any] = []
+                pending: list[_RowBlock] = []
+                n_pending = 0
                 for rows in self._rows(con, db, tid):
-                    pending.extend(rows)
-                    if len(pending) >= self.batch_messages:
-                        yield self._sqlite_batch(pending, db)
-                        pending = []
+                    block = self._row_block(rows, db)
+                    pending.append(block)
+                    n_pending += len(block.ids)
+                    if n_pending >= self.batch_messages:
+                        yield _sqlite_batch(pending, db)
+                        pending, n_pending = [], 0
                 if pending:
-                    yield self._sqlite_batch(pending, db)
+                    yield _sqlite_batch(pending, db)
             finally:
                 con.close()
             if _db_is_short(db) and not any(p.kind == "truncated" for p in self._problems[reported:]):
@@ -1866,10 +1908,12 @@ class Rosbag2Log(_BagLog):
                     topic=self._topic_name,
                 )
 
-    def _sqlite_batch(
-        self, rows: list[Any], db: Path
-    ) -> tuple[Sequence[bytes], npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]:
-        """Messages, log times and row ids of fetched rows; malformed rows become problems."""
+    def _row_block(self, rows: list[Any], db: Path) -> _RowBlock:
+        """One fetch of rows, their blobs joined; malformed rows become problems.
+
+        Joining at once lets the rows go while they are still in the cache, and the decoder
+        reads the block in place, with no object per message.
+        """
         ids, stamps, raw = zip(*rows, strict=True)
         t_log: npt.NDArray[np.int64] | None = None
         if set(map(type, raw)) == {bytes} and set(map(type, stamps)) == {int}:
@@ -1881,11 +1925,8 @@ class Rosbag2Log(_BagLog):
             good = self._good_rows(rows, db)
             ids, stamps, raw = zip(*good, strict=True) if good else ((), (), ())
             t_log = np.array(stamps, dtype=np.int64)
-
-        def where(i: int) -> tuple[str, int | None]:
-            return f"in row id {ids[i]} of {db.name}", None
-
-        return raw, t_log, where
+        lengths = np.fromiter(map(len, raw), dtype=np.int64, count=len(raw))
+        return _RowBlock(b"".join(raw), lengths, t_log, ids)
 
     def _good_rows(self, rows: list[Any], db: Path) -> list[Any]:
         good = []
