@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Iterable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
@@ -266,7 +267,10 @@ def replay(
     columns: dict[str, list[npt.NDArray[Any]]] = {name: [] for name in RESULT_COLUMNS}
     with tqdm(unit=" scans", desc="replay", disable=not progress, delay=1.0, leave=False) as bar:
         if isinstance(log, Log) and opts.adapt_rate == 0:
-            source: str | None = log.sha256()
+            # The hash reads the whole file once more; hashlib lets other threads run meanwhile.
+            pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sonarlab-sha256")
+            digest = pool.submit(log.sha256)
+            pool.shutdown(wait=False)
             store = _PingStore(model)
             spans = scan_spans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
             for chunk in _chunks(spans, _CHUNK_SCANS):
@@ -283,6 +287,7 @@ def replay(
                 for name in _SCORE_FIELDS:
                     columns[name].append(getattr(scores, name))
                 bar.update(len(chunk))
+            source: str | None = digest.result()
         else:
             if isinstance(log, Log):
                 tags = _SymbolStore(model)
