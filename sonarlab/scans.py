@@ -99,6 +99,10 @@ _STEP_PINGS = 64
 _PRIORITY: Final[dict[BoundaryReason, int]] = {"gap": 4, "reversal": 3, "wrap": 2, "settings": 1}
 _SWEEP_REASONS: Final[frozenset[BoundaryReason]] = frozenset({"reversal", "wrap"})
 
+_MAX: Final = np.maximum.reduce
+_MIN: Final = np.minimum.reduce
+"""The ufunc reductions, called directly: the detectors call them on short arrays, often."""
+
 _T = TypeVar("_T", bound=np.generic)
 FloatArray = npt.NDArray[np.float64]
 
@@ -477,7 +481,7 @@ class _Segment:
         if us.shape[0] == 0:
             return
         # Most calls see no new turn: skip the accumulations then.
-        top, bottom = int(ks.max()), int(ks.min())
+        top, bottom = int(_MAX(ks)), int(_MIN(ks))
         if top > self.kmax:
             if self.direction >= 0:
                 grows = np.diff(np.maximum.accumulate(ks), prepend=self.kmax) > 0
@@ -489,8 +493,8 @@ class _Segment:
                 self.down.extend((np.flatnonzero(falls & (ks < self.kmin)) + lo).tolist())
             self.kmin = bottom
         if not self.rotating:
-            self.umax = max(self.umax, float(us.max()))
-            self.umin = min(self.umin, float(us.min()))
+            self.umax = max(self.umax, float(_MAX(us)))
+            self.umin = min(self.umin, float(_MIN(us)))
             self.rotating = self.umax - self.umin >= _TWO_PI
         if self.rotating:
             # Spanning a full turn needs a span > jitter (< pi), which fixes the direction.
@@ -578,15 +582,15 @@ class _Motion:
             if self._dir == 0:
                 top = np.maximum.accumulate(np.maximum(seg, self._hi))
                 bottom = np.minimum.accumulate(np.minimum(seg, self._lo))
-                hit = np.flatnonzero(top - bottom > jitter)
-                if hit.size == 0:
+                spread = top - bottom > jitter
+                h = int(spread.argmax())  # the first ping past the jitter, if spread[h]
+                if not spread[h]:
                     self._hi = float(top[-1])
                     self._lo = float(bottom[-1])
                     self._cur.take(i, seg, k[i - b : j - b], add)
                     i = j
                     width *= 2
                     continue
-                h = int(hit[0])
                 c = i + h
                 # The span has just passed the jitter: this ping is the new max or the new min.
                 direction = 1 if seg[h] >= top[h] else -1
@@ -601,20 +605,22 @@ class _Motion:
                 direction = self._dir
                 v = seg * direction  # so that the running extreme is always a running max
                 top = np.maximum.accumulate(np.maximum(v, self._ext * direction))
-                hit = np.flatnonzero(top - v > jitter)
-                stop = j if hit.size == 0 else i + int(hit[0])
-                at = np.flatnonzero(v[: stop - i] == top[stop - i - 1 if hit.size == 0 else stop - i])
-                if at.size:
+                back = top - v > jitter
+                h = int(back.argmax())  # the first ping back from the extreme by more, if back[h]
+                found = bool(back[h])
+                stop = i + h if found else j
+                at = v[: stop - i] == top[stop - i if found else stop - i - 1]
+                if at.any():
                     # The extreme moved on (or was repeated) in this window: the pings up to it
                     # are the open segment's; a prospective next segment starts there.
-                    e = i + int(at[-1])
+                    e = stop - 1 - int(at[::-1].argmax())
                     self._cur.take(i, seg[: e + 1 - i], k[i - b : e + 1 - b], add)
                     self._ext_at = e
                     self._next = self._segment_at(e, -direction)
                     tail = e + 1
                 else:
                     tail = i
-                if hit.size == 0:
+                if not found:
                     self._ext = float(top[-1]) * direction
                     self._next.take(tail, u[tail - b : j - b], k[tail - b : j - b], add)
                     i = j
