@@ -203,8 +203,8 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
             "side of the pipe (looking along it) of the seabed change",
             choices=("left", "right"),
         ),
-        _p("change_reflectivity", 140.0, "changed seabed echo amplitude, intensity units", minimum=0.0),
-        _p("change_decay_m", 0.09, "changed seabed decay length, m", minimum=0.0, open_min=True),
+        _p("change_reflectivity", 130.0, "changed seabed echo amplitude, intensity units", minimum=0.0),
+        _p("change_decay_m", 0.10, "changed seabed decay length, m", minimum=0.0, open_min=True),
         _p("change_roughness", 0.5, "changed seabed texture: std of the log amplitude", minimum=0.0),
     ]
 )

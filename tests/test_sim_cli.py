@@ -1,0 +1,68 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+from click.testing import CliRunner
+
+import sonarlab as sl
+from sonarlab.cli import main
+from sonarlab.io import read_extra
+
+
+def run(*args: str, ok: bool = True) -> str:
+    result = CliRunner().invoke(main, ["-q", *args])
+    if ok:
+        assert result.exit_code == 0, result.output
+    else:
+        assert result.exit_code != 0, result.output
+        assert "Traceback" not in result.output
+    return result.output
+
+
+def test_simulate_writes_a_log_and_prints_a_summary(tmp_path: Path) -> None:
+    out = tmp_path / "survey.mcap"
+    text = run(
+        "simulate",
+        "survey",
+        "-o",
+        str(out),
+        "--seed",
+        "2",
+        "--set",
+        "duration_s=20",
+        "--set",
+        "n_samples=100",
+    )
+    assert "wrote 400 pings" in text
+    assert "scans        10 (10 with the pipe in view)" in text
+    assert "final error" in text
+    assert sl.open_log(out).info().n_pings == 400
+    assert len(read_extra(out, "/sonarlab/truth")) == 10
+
+
+def test_simulate_closed_loop_saves_figures(tmp_path: Path) -> None:
+    out = tmp_path / "straight.csv"
+    figs = tmp_path / "figs"
+    text = run(
+        "simulate",
+        "straight",
+        "-o",
+        str(out),
+        "--set",
+        "duration_s=30",
+        "--set",
+        "fit_duration_s=30",
+        "--figures",
+        str(figs),
+    )
+    assert "eps          30 scans evaluated on line" in text
+    assert (figs / "straight-track.png").stat().st_size > 0
+    assert (figs / "straight-error.png").stat().st_size > 0
+
+
+def test_simulate_errors_are_one_line(tmp_path: Path) -> None:
+    out = str(tmp_path / "x.mcap")
+    assert "choose one of straight, right-angle" in run("simulate", "loop", "-o", out, ok=False)
+    assert "valid parameters are" in run("simulate", "survey", "-o", out, "--set", "depth=3", ok=False)
+    assert "is not KEY=VALUE" in run("simulate", "survey", "-o", out, "--set", "duration_s", ok=False)
+    assert "not a number" in run("simulate", "survey", "-o", out, "--set", "duration_s=long", ok=False)
