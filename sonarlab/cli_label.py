@@ -207,12 +207,12 @@ def import_cmd(
     Example:
       sonarlab label import marks.csv --log dive.mcap --label-set diver-notes
     """
-    from sonarlab.labels.transfer import import_csv  # noqa: PLC0415
+    from sonarlab.labels.transfer import import_csv, import_json  # noqa: PLC0415
 
     opened = None if log_path is None else _open(ctx, log_path, **options)
     with _store(store_path, create=True) as store:
         if file.suffix.lower() == ".json":
-            report = store.import_json(file)
+            report = import_json(store, file, skip_bad=skip_bad)
         else:
             report = import_csv(
                 store,

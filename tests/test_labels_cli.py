@@ -107,3 +107,30 @@ def test_reading_commands_do_not_create_a_store(tmp_path: Path) -> None:
         out = run(*args, "--store", str(missing), ok=False)
         assert "typo.db: no label store here" in out
     assert not missing.exists()
+
+
+def test_annotate_wires_the_window_to_the_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import matplotlib as mpl
+
+    from sonarlab.labels.annotate import AnnotatorWindow
+
+    def fake_show(window: AnnotatorWindow) -> None:
+        ann = window.annotator
+        assert ann.position == 2  # --start-scan
+        assert ann.label_set == "pass1"
+        ann.key("a")
+        ann.mark_angle(0.1)
+        ann.key("q")
+
+    monkeypatch.setattr(mpl, "get_backend", lambda: "QtAgg")
+    monkeypatch.setattr(AnnotatorWindow, "show", fake_show)
+    store = tmp_path / "labels.db"
+    args = ["label", "annotate", str(DEMO), "--store", str(store), "--label-set", "pass1"]
+    out = run(*args, "--start-scan", "2", "--annotator", "me")
+    assert "2 of 11 scans of" in out and "label set 'pass1'" in out
+    with LabelStore(store) as s:
+        labels = s.labels(None)
+        assert labels["scan_index"].tolist() == [2, 3]
+        assert labels["kind"].tolist() == ["absent", "pipe_angle"]
+        assert set(labels["annotator"]) == {"me"}
+        assert s.logs()["format"].tolist() == ["csv"]

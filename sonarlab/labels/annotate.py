@@ -379,3 +379,4 @@ class AnnotatorWindow:
         }
         with mpl.rc_context(cleared):
             plt.show()
+        plt.close(self.figure)
