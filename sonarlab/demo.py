@@ -163,7 +163,7 @@ def run_demo(
 
     step(4, "loading the survey's ground truth as labels (source: simulator)")
     truth_labels(survey_log).to_csv(truth_csv, index=False)
-    for stale in (store_path, store_path.with_name(store_path.name + "-wal")):
+    for stale in (store_path, *(store_path.with_name(store_path.name + s) for s in ("-wal", "-shm"))):
         stale.unlink(missing_ok=True)
     survey = open_log(survey_log, progress=progress)
     with LabelStore(store_path) as store:
