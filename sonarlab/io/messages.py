@@ -372,7 +372,9 @@ def _single_beams(cols: dict[str, Column], spb: npt.NDArray[np.int64]) -> _Pings
     if not (data.counts == n * dt.itemsize).all() or data.values.shape[1] != n * dt.itemsize:
         return None
     m = len(codes)
-    samples = np.ascontiguousarray(data.values).view(dt).reshape(m, n).astype(np.float32)
+    # One pass from the (strided) bytes to float32: the view needs only the rows' bytes contiguous.
+    raw = data.values if data.values.strides[-1] == 1 else np.ascontiguousarray(data.values)
+    samples = raw.view(dt).reshape(m, n).astype(np.float32)
     return _Pings(
         msg_index=np.arange(m),
         raw_angle=rx.values[:, 0].astype(np.float64),

@@ -147,10 +147,24 @@ class _Walker:
         over = pos + size > self.ends
         if over.any():
             self._mark(over, "message ends inside a field")
+        n = len(pos)
+        if n > 1 and not self.bad.any():
+            # Messages of one layout lie at a fixed stride (the usual case): read the field
+            # through a strided view, with no index array.
+            step = int(pos[1] - pos[0])
+            if (
+                step >= size
+                and int(pos[-1]) == int(pos[0]) + (n - 1) * step
+                and bool((np.diff(pos) == step).all())
+            ):
+                view = np.lib.stride_tricks.as_strided(
+                    self.buf[int(pos[0]) :], shape=(n, size), strides=(step, 1), writeable=False
+                )
+                return np.ascontiguousarray(view).view(dt).reshape(n)
         safe = np.where(self.bad, 0, pos)
         idx = safe[:, None] + np.arange(size)
         raw = self.buf[idx]
-        return raw.view(dt).reshape(len(pos))
+        return raw.view(dt).reshape(n)
 
     def _primitive(self, path: str, dtype: str) -> None:
         size = np.dtype(dtype).itemsize
