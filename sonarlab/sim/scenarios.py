@@ -180,7 +180,7 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("pipe_path", "straight", "pipe axis path", choices=PATHS),
         _p("pipe_diameter_m", 0.2, "pipe diameter, m", minimum=0.0, open_min=True),
         _p("burial", 0.0, "fraction of the pipe diameter below the seabed", minimum=0.0, maximum=0.95),
-        _p("pipe_length_m", 200.0, "pipe length from its start 5 m behind the vehicle, m", minimum=1.0),
+        _p("pipe_length_m", 60.0, "pipe length from its start 5 m behind the vehicle, m", minimum=1.0),
         _p("turn_at_m", 15.0, "right-angle: x of the turn, m"),
         _p("turn_radius_m", 5.0, "right-angle: radius of the turn's arc (0: sharp corner), m", minimum=0.0),
         _p("turn_direction", 1, "right-angle: +1 turn to starboard, -1 to port", minimum=-1, maximum=1),
