@@ -1,12 +1,13 @@
 """Replay speed: read + assemble + features + quantize + eps, against bare MCAP iteration.
 
-Usage: ``python benchmarks/bench_replay.py [--pings 100000] [--samples 1200] [--repeat 3]``
+Usage: ``python benchmarks/bench_replay.py [--pings 100000] [--samples 1200] [--repeat 5]``
 
 Writes the MCAP benchmark log of ``bench_mcap.py`` (ROS2 SonarEcho, zstd chunks), fits a bottom
-model on its first scans, then in the same run times (a) ``mcap`` ``iter_messages()`` without
-decoding, (b) sonarlab's decoded ping stream, (c) ``sonarlab.replay`` over the whole log, and
-prints pings/s and the ratios (c)/(a) (target >= 2) and (c)/(b) (what the criterion adds to
-sonarlab's own reading), by wall time and by CPU time (best of ``--repeat`` runs each).
+model on its first scans, then in the same run times, in alternating rounds, (a) ``mcap``
+``iter_messages()`` without decoding, (b) sonarlab's decoded ping stream, (c) ``sonarlab.replay``
+over the whole log, and prints pings/s and the ratios (c)/(a) (target >= 2) and (c)/(b) (what
+the criterion adds to sonarlab's own reading), by wall time and by CPU time (best of ``--repeat``
+rounds each).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--pings", type=int, default=100_000)
     parser.add_argument("--samples", type=int, default=1200)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
 
     import sonarlab as sl
@@ -41,16 +42,20 @@ def main() -> None:
         def run_replay() -> int:
             return int(sl.replay(sl.open_log(path), model)["n_pings"].sum())
 
-        n_bare, t_bare, c_bare = timed(bare, args.repeat, path)
-        n_read, t_read, c_read = timed(decoded, args.repeat, path)
-        n_replay, t_replay, c_replay = timed(run_replay, args.repeat)
+        # Rounds of (a), (b), (c) in turn, so that a change in the machine's load hits all three.
+        jobs = ((bare, (path,)), (decoded, (path,)), (run_replay, ()))
+        runs = [[timed(fn, 1, *fargs) for fn, fargs in jobs] for _ in range(args.repeat)]
+        (n_bare, t_bare, c_bare), (n_read, t_read, c_read), (n_replay, t_replay, c_replay) = (
+            (runs[0][k][0], min(r[k][1] for r in runs), min(r[k][2] for r in runs)) for k in range(3)
+        )
         print(f"{args.pings:,} pings x {args.samples} samples, {path.stat().st_size / 1e6:.0f} MB")
         print(f"{'bare mcap iter_messages':<28} {n_bare / t_bare:>10,.0f} pings/s")
         print(f"{'sonarlab pings()':<28} {n_read / t_read:>10,.0f} pings/s")
         print(f"{'sonarlab replay':<28} {n_replay / t_replay:>10,.0f} pings/s")
         print(f"replay / bare mcap      {t_bare / t_replay * n_replay / n_bare:.2f}  (target >= 2)")
         print(f"replay / sonarlab read  {t_read / t_replay * n_replay / n_read:.2f}")
-        # CPU seconds of this process (all threads): steadier than wall time on a busy machine.
+        # CPU seconds of this process, all threads (sonarlab reads ahead and hashes in threads,
+        # which wall time rewards and this does not): steadier on a busy machine.
         print(f"by CPU time: replay / bare {c_bare / c_replay * n_replay / n_bare:.2f}, ", end="")
         print(f"replay / read {c_read / c_replay * n_replay / n_read:.2f}")
 
