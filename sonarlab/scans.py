@@ -92,7 +92,7 @@ _ANGLE_SLACK_RAD: Final = 1e-9
 _GAP_FLOOR_NS: Final = 1_000_000_000
 _GAP_SAMPLE_PINGS: Final = 1000
 _GAP_FACTOR: Final = 10
-_WINDOW_PINGS: Final = 64
+_WINDOW_PINGS: Final = 128
 """First window of the search for the next reversal; it doubles while nothing is found."""
 _STEP_PINGS = 64
 """Pings to gather before running the detectors again (amortizes their per-call overhead)."""
