@@ -204,6 +204,22 @@ def test_side_and_visibility() -> None:
     assert none.track["e_traj_m"].isna().all()
 
 
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"pipe_path": "s-curve", "curve_amplitude_m": 0.3},
+        {"pipe_path": "right-angle", "turn_at_m": 2.0, "turn_radius_m": 0.0},
+        {"slope_deg": 8.0, "burial": 0.5},
+        {"skew_deg": 15.0, "roll_deg": -5.0, "beam_width_deg": 3.0, "n_rays": 9},
+    ],
+)
+def test_scene_and_sonar_variants_run_and_see_the_pipe(params: dict[str, Any]) -> None:
+    run = simulate("survey", 1, duration_s=30.0, sway_amplitude_m=0.2, n_samples=150, **params)
+    assert run.truth["pipe_visible"].iloc[:5].all()
+    assert np.isfinite(run.pings.intensities).all()
+    assert len(list(sl.assemble_scans(iter([run.pings])))) == len(run.truth)
+
+
 def test_runs_are_deterministic_per_seed() -> None:
     a = simulate("survey", 5, duration_s=10.0, n_samples=100)
     b = simulate("survey", 5, duration_s=10.0, n_samples=100)
@@ -235,6 +251,16 @@ def test_straight_converges_and_the_inverted_controller_does_not() -> None:
     bad = closed("straight", -1, duration_s=120.0)
     e_bad = bad.track["e_traj_m"].to_numpy()
     assert np.abs(e_bad[int(0.8 * len(e_bad)) :]).min() > 0.3
+
+
+def test_a_roll_offset_shifts_the_track_and_a_skew_does_not() -> None:
+    # Paper Fig. 6: the controller centres the pipe on the (rolled) sonar axis, so the vehicle runs
+    # parallel to the pipe at (h - a) tan(roll) to its port; Fig. 5a: a skewed plane still centres.
+    rolled = closed("straight", duration_s=120.0, roll_deg=3.0)
+    e = rolled.track["e_traj_m"].to_numpy()[-800:]
+    assert float(e.mean()) == pytest.approx(-(H - 0.1) * math.tan(math.radians(3.0)), abs=0.02)
+    skewed = closed("straight", duration_s=120.0, skew_deg=10.0)
+    assert np.abs(skewed.track["e_traj_m"].to_numpy()[-480:]).max() < 0.05
 
 
 def test_closed_loop_results_match_a_replay_of_the_written_log(tmp_path: Path) -> None:
