@@ -320,3 +320,62 @@ def test_export_import_round_trip(ops: list[tuple[Any, ...]], as_json: bool) -> 
                         assert ha.drop(columns=["revision", "supersedes"]).equals(
                             hb.drop(columns=["revision", "supersedes"])
                         )
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"sha256": "abc"}, r"x\.json:1: logs entry 1: sha256 must be 64 hexadecimal digits, got 'abc'"),
+        ({"size_bytes": "huge"}, r"x\.json:1: logs entry 1: size_bytes must be a whole number"),
+        ({"size_bytes": -5}, "size_bytes must be a whole number"),
+        ({"format": 7}, "format must be text"),
+    ],
+)
+def test_bad_log_metadata_in_json_is_refused_not_stored(
+    store: LabelStore, tmp_path: Path, change: dict[str, object], match: str
+) -> None:
+    store.add("ab" * 32, 1, side="left")
+    store.export_json(tmp_path / "h.json")
+    doc = json.loads((tmp_path / "h.json").read_text())
+    doc["logs"][0].update(change)
+    write(tmp_path / "x.json", json.dumps(doc))
+    with LabelStore(tmp_path / "other.db") as other:
+        with pytest.raises(LabelStoreError, match=match):
+            other.import_json(tmp_path / "x.json")
+        assert other.revisions() == []
+        # with skip_bad the revisions come in, the bad metadata does not, and the store stays readable
+        report = other.import_json(tmp_path / "x.json", skip_bad=True)
+        assert report.imported == 1
+        assert [b.line for b in report.bad] == [1]
+        assert other.logs()["size_bytes"].isna().all()
+
+
+def test_a_logs_entry_that_is_not_an_object_is_reported(store: LabelStore, tmp_path: Path) -> None:
+    doc = {"format": "sonarlab-labels", "format_version": 1, "logs": ["x"], "revisions": []}
+    with pytest.raises(LabelStoreError, match="logs entry 1 is not an object"):
+        store.import_json(write(tmp_path / "x.json", json.dumps(doc)))
+
+
+def test_export_into_a_missing_folder_names_the_output(store: LabelStore, tmp_path: Path) -> None:
+    store.add("ab" * 32, 1, side="left")
+    out = tmp_path / "nowhere" / "labels.csv"
+    with pytest.raises(LabelStoreError, match=r"labels\.csv: cannot write the export: the folder .*nowhere"):
+        store.export_csv(out)
+    assert not out.parent.exists()
+
+
+def test_exports_are_readable_by_others_as_usual_files(store: LabelStore, tmp_path: Path) -> None:
+    import os
+
+    store.add("ab" * 32, 1, side="left")
+    old = os.umask(0o022)
+    try:
+        store.export_json(tmp_path / "h.json")
+        store.export_csv(tmp_path / "h.csv")
+    finally:
+        os.umask(old)
+    for name in ("h.json", "h.csv"):
+        assert (tmp_path / name).stat().st_mode & 0o777 == 0o644
+    (tmp_path / "h.csv").chmod(0o640)
+    store.export_csv(tmp_path / "h.csv")
+    assert (tmp_path / "h.csv").stat().st_mode & 0o777 == 0o640

@@ -785,11 +785,15 @@ class LabelStore:
 
         return export_csv(self, path)
 
-    def import_json(self, path: str | os.PathLike[str]) -> ImportReport:
-        """Import a history written by :meth:`export_json` (logs, revisions and their links)."""
+    def import_json(self, path: str | os.PathLike[str], *, skip_bad: bool = False) -> ImportReport:
+        """Import a history written by :meth:`export_json` (logs, revisions and their links).
+
+        See :func:`sonarlab.labels.transfer.import_json`; ``skip_bad`` imports the good entries
+        and reports the bad ones instead of refusing the file.
+        """
         from sonarlab.labels.transfer import import_json  # noqa: PLC0415
 
-        return import_json(self, path)
+        return import_json(self, path, skip_bad=skip_bad)
 
     def export_json(self, path: str | os.PathLike[str]) -> int:
         """Write the logs and every revision to JSON, losslessly; returns the revisions written."""

@@ -25,6 +25,7 @@ import csv
 import json
 import math
 import os
+import re
 import sqlite3
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -86,6 +87,7 @@ _MAX_LISTED: Final = 20
 _EXTRA: Final = "\0extra"
 """Key of a row with more cells than the header (no real column can be named so)."""
 _CONTENT: Final = ("kind", "pipe_angle_rad", "side", "confidence", "annotator", "note", "reason")
+_SHA256: Final = re.compile(r"[0-9a-f]{64}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -584,7 +586,7 @@ def _restore(
     bad: list[BadRow],
     *,
     skip_bad: bool,
-    logs: Iterable[Mapping[str, Any]] = (),
+    logs: Iterable[tuple[int, Mapping[str, Any]]] = (),
 ) -> ImportReport:
     """Append a history's revisions, keeping their order and links (ids are renumbered).
 
@@ -593,8 +595,13 @@ def _restore(
     """
     conn = store._conn
     log_meta: dict[str, dict[str, Any]] = {}
-    for meta in logs:
-        log_meta[str(meta["sha256"])] = dict(meta)
+    for where, meta in logs:
+        try:
+            checked = _log_meta(meta)
+        except _RowError as err:
+            bad.append(BadRow(str(path), where, f"logs entry {where}: {err}"))
+            continue
+        log_meta[checked["sha256"]] = checked
     parsed: list[tuple[int, int, int | None, Revision]] = []
     seen_ids: dict[int, int] = {}
     for line, rec in records:
@@ -612,7 +619,7 @@ def _restore(
                 sha = revision.log_sha256
                 meta = {c: rec.get(f"log_{c}") for c in _LOG_COLUMNS}
                 if sha not in log_meta and any(v is not None for v in meta.values()):
-                    log_meta[sha] = {"sha256": sha, **meta}
+                    log_meta[sha] = _log_meta({"sha256": sha, **meta})
         except (_RowError, LabelStoreError) as err:
             bad.append(BadRow(str(path), line, err.message if isinstance(err, LabelStoreError) else str(err)))
     if bad and not skip_bad:
@@ -621,7 +628,7 @@ def _restore(
     id_map: dict[int, int] = {}
     written: list[int] = []
     unchanged = 0
-    with store.atomic():
+    with store.atomic(), store._translate():
         for sha, meta in log_meta.items():
             conn.execute(
                 "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
@@ -675,6 +682,24 @@ def _restore(
     )
 
 
+def _log_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """Check a log's metadata from a history (JSON ``logs`` entry or CSV ``log_*`` cells)."""
+    sha = meta.get("sha256")
+    if not isinstance(sha, str) or not _SHA256.fullmatch(sha.strip().lower()):
+        raise _RowError(f"sha256 must be 64 hexadecimal digits, got {sha!r}")
+    out: dict[str, Any] = {"sha256": sha.strip().lower()}
+    size = meta.get("size_bytes")
+    if size is not None and (isinstance(size, bool) or not isinstance(size, int) or size < 0):
+        raise _RowError(f"size_bytes must be a whole number of bytes >= 0, got {size!r}")
+    out["size_bytes"] = size
+    for name in ("format", "topic", "first_path", "first_seen_at"):
+        value = meta.get(name)
+        if value is not None and (not isinstance(value, str) or "\x00" in value):
+            raise _RowError(f"{name} must be text without NUL characters, got {value!r}")
+        out[name] = value
+    return out
+
+
 def _existing(conn: Any, revision: Revision) -> int | None:
     values = [getattr(revision, name) for name in _IDENTITY]
     values[_IDENTITY.index("retracted")] = int(revision.retracted)
@@ -718,11 +743,32 @@ def _history_rows(store: LabelStore) -> Iterator[dict[str, Any]]:
 
 
 def _write_atomically(path: Path, write: Any) -> None:
-    """Write through a temporary file in the same folder, renamed into place when complete."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent if str(path.parent) else ".")
+    """Write through a temporary file in the same folder, renamed into place when complete.
+
+    The file gets the permissions an ordinary new file would (those of the file it replaces, or
+    ``0o666`` less the umask), not the owner-only ones of a temporary file.
+
+    Raises:
+        LabelStoreError: the folder does not exist.
+    """
+    folder = path.parent if str(path.parent) else Path()
+    if not folder.is_dir():
+        raise LabelStoreError(
+            f"cannot write the export: the folder {str(folder)!r} does not exist",
+            path=path,
+            hint="create the folder first, or give another output path",
+        )
+    try:
+        mode = path.stat().st_mode & 0o7777
+    except FileNotFoundError:
+        mask = os.umask(0)
+        os.umask(mask)
+        mode = 0o666 & ~mask
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=folder)
     try:
         with os.fdopen(fd, "w", newline="", encoding="utf-8") as f:
             write(f)
+        Path(tmp).chmod(mode)
         Path(tmp).replace(path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -827,5 +873,10 @@ def import_json(store: LabelStore, path: str | os.PathLike[str], *, skip_bad: bo
             bad.append(BadRow(str(path), i, f"revision entry {i} is not an object"))
             continue
         records.append((i, rec))
-    good_logs = [m for m in logs if isinstance(m, dict) and isinstance(m.get("sha256"), str)]
+    good_logs: list[tuple[int, Mapping[str, Any]]] = []
+    for i, meta in enumerate(logs, start=1):
+        if isinstance(meta, dict):
+            good_logs.append((i, meta))
+        else:
+            bad.append(BadRow(str(path), i, f"logs entry {i} is not an object"))
     return _restore(store, path, records, bad, skip_bad=skip_bad, logs=good_logs)
