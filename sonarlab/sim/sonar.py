@@ -31,7 +31,7 @@ import numpy.typing as npt
 
 from sonarlab.sim.scene import Scene
 
-__all__ = ["SonarConfig", "scan_bounds", "sweep_angles", "synthesize"]
+__all__ = ["SonarConfig", "first_hits", "scan_bounds", "sweep_angles", "synthesize"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
