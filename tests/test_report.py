@@ -11,7 +11,7 @@ import pytest
 import sonarlab as sl
 from sonarlab.evaluate import Evaluation, evaluate
 from sonarlab.labels import LabelStore
-from sonarlab.report import LogTask, analyse_log, build
+from sonarlab.report import LogPage, LogTask, analyse_log, build
 from tests.test_criterion import HALF
 from tests.test_evaluate import Campaign, make_campaign, run_cli
 
@@ -226,3 +226,65 @@ def test_importing_the_analysis_modules_stays_cheap() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_inputs_every_log_needs_are_checked_once_before_any_log(campaign: Campaign, tmp_path: Path) -> None:
+    not_a_model = tmp_path / "bottom.json"
+    not_a_model.write_text("{}", encoding="utf-8")
+    with pytest.raises(sl.SonarlabError, match=r"bottom\.json"):
+        build(campaign.surveys, labels_path=campaign.labels, bottom_path=not_a_model, out_dir=tmp_path / "a")
+    not_a_store = tmp_path / "labels.db"
+    not_a_store.write_text("hello", encoding="utf-8")
+    with pytest.raises(sl.LabelStoreError, match=r"labels\.db"):
+        build(campaign.surveys, labels_path=not_a_store, bottom_path=campaign.model, out_dir=tmp_path / "b")
+    with LabelStore(campaign.labels) as store:
+        sets = store.label_sets()
+    with pytest.raises(sl.ConfigError, match=f"no label set 'nope'; it holds {', '.join(sets)}"):
+        build(
+            campaign.surveys,
+            labels_path=campaign.labels,
+            label_set="nope",
+            bottom_path=campaign.model,
+            out_dir=tmp_path / "c",
+        )
+    assert not (tmp_path / "a" / "index.html").exists()
+    out = run_cli(
+        "report",
+        str(campaign.surveys[0]),
+        "--labels",
+        str(campaign.labels),
+        "--bottom",
+        str(not_a_model),
+        "--out",
+        str(tmp_path / "d"),
+        ok=False,
+    )
+    assert "bottom.json" in out
+
+
+def test_a_log_named_index_does_not_overwrite_the_index() -> None:
+    from sonarlab.report.campaign import _slugs
+
+    assert _slugs(["a/index", "b/index", "c/dive.mcap", "d/dive.mcap"]) == [
+        "index-2",
+        "index-3",
+        "dive.mcap",
+        "dive.mcap-2",
+    ]
+
+
+def test_a_worker_that_dies_fails_its_log_only() -> None:
+    from concurrent.futures import Future
+    from concurrent.futures.process import BrokenProcessPool
+
+    from sonarlab.report.campaign import _result
+
+    task = LogTask(path="dive.mcap", slug="dive.mcap", labels_path="l.db", bottom_path="b.json")
+    future: Future[LogPage] = Future()
+    future.set_exception(BrokenProcessPool("a process terminated abruptly"))
+    page = _result(future, task)
+    assert not page.ok
+    assert page.path == "dive.mcap"
+    assert page.error is not None
+    assert "BrokenProcessPool" in page.error
+    assert "terminated abruptly" in page.error

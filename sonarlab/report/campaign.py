@@ -349,7 +349,8 @@ def _miss_images(
 
 
 def _slugs(paths: Sequence[str]) -> list[str]:
-    seen: dict[str, int] = {}
+    # "index" is the campaign page: a log named so must not overwrite it.
+    seen: dict[str, int] = {"index": 1}
     out = []
     for p in paths:
         base = re.sub(r"[^A-Za-z0-9._-]+", "-", Path(p).name).strip("-.") or "log"
@@ -369,9 +370,24 @@ def _run_local(tasks: Sequence[LogTask], jobs: int) -> Iterator[LogPage]:
     # spawn: a fresh interpreter per worker, safe whatever threads the parent runs.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(jobs, len(tasks)), mp_context=context) as pool:
-        futures = [pool.submit(analyse_log, t) for t in tasks]
+        futures = {pool.submit(analyse_log, t): t for t in tasks}
         for future in as_completed(futures):
-            yield future.result()
+            yield _result(future, futures[future])
+
+
+def _result(future: Any, task: LogTask) -> LogPage:
+    """A finished future's page; a worker that died (crash, out of memory) fails its log only."""
+    try:
+        page: LogPage = future.result()
+    except Exception as err:  # noqa: BLE001 - the campaign goes on, the index says what happened
+        text = " ".join(str(err).split()) or type(err).__name__
+        return LogPage(
+            path=task.path,
+            slug=task.slug,
+            ok=False,
+            error=f"{type(err).__name__}: the worker analysing the log failed ({text})",
+        )
+    return page
 
 
 def _run_dask(tasks: Sequence[LogTask], scheduler: Any) -> Iterator[LogPage]:
@@ -381,9 +397,9 @@ def _run_dask(tasks: Sequence[LogTask], scheduler: Any) -> Iterator[LogPage]:
     client = Client(scheduler) if own else scheduler  # type: ignore[no-untyped-call]
     try:
         futures = client.map(analyse_log, list(tasks), pure=False)
+        by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
         for future in as_completed(futures):  # type: ignore[no-untyped-call]
-            page: LogPage = future.result()
-            yield page
+            yield _result(future, by_key[future.key])
     finally:
         if own:
             client.close()
@@ -430,10 +446,19 @@ def build(
         The path of ``index.html``.
 
     Raises:
-        ConfigError: no logs, ``jobs`` < 1 or ``max_miss_images`` < 0.
+        ConfigError: no logs, ``jobs`` < 1, ``max_miss_images`` < 0, or ``label_set`` names a set
+            the store does not hold (the message lists those it holds).
+        ModelError: the bottom model cannot be read.
+        LabelStoreError: the label store cannot be read (not a store, or a newer schema).
         FileNotFoundError: the label store or the bottom model does not exist.
+
+    What concerns every log (the model, the store, the label set) is checked here, once, before
+    any log is analysed; what concerns one log only is reported on its row of the index.
     """
     from tqdm import tqdm  # noqa: PLC0415
+
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.labels import LabelStore  # noqa: PLC0415
 
     paths = [os.fspath(p) for p in logs]
     if not paths:
@@ -447,6 +472,15 @@ def build(
             raise FileNotFoundError(2, "No such file", os.fspath(needed))
     labels_abs = str(Path(labels_path).resolve())
     bottom_abs = str(Path(bottom_path).resolve())
+    BottomModel.load(bottom_abs)
+    with LabelStore(labels_abs) as store:
+        sets = store.label_sets()
+    if label_set is not None and label_set not in sets:
+        raise ConfigError(
+            f"the label store {labels_abs} holds no label set {label_set!r}"
+            + (f"; it holds {', '.join(sets)}" if sets else " (it holds no labels)"),
+            hint="choose one of those with --label-set, or leave it out when each log has one set",
+        )
     tasks = [
         LogTask(
             path=p,
