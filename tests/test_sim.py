@@ -177,9 +177,15 @@ def test_truth_scans_are_the_scans_assembly_finds(which: str) -> None:
 
 def test_truth_angle_agrees_with_the_geometry() -> None:
     run = simulate(
-        "survey", 0, duration_s=20.0, sway_amplitude_m=0.0, altitude_amplitude_m=0.0, initial_offset_m=0.3
+        "survey",
+        0,
+        duration_s=20.0,
+        sway_amplitude_m=0.0,
+        altitude_amplitude_m=0.0,
+        initial_offset_m=0.3,
+        burial=0.0,
     )
-    expected = math.atan2(0.3, H - 0.1)  # the pipe's centre, 0.1 m above the seabed
+    expected = math.atan2(0.3, H - 0.1)  # the proud pipe's centre, 0.1 m above the seabed
     np.testing.assert_allclose(run.truth["pipe_angle_rad"], expected, atol=1e-9)
     np.testing.assert_allclose(run.truth["lateral_offset_m"], 0.3, atol=1e-9)
     assert (run.truth["side"] == "right").all() and run.truth["pipe_visible"].all()

@@ -230,6 +230,10 @@ class Scenario:
         return {k: self.defaults.get(k, p.default) for k, p in PARAMETERS.items()}
 
 
+SEA_TRIAL_LOOKS: Final = 1.0
+"""Speckle of the sea-trial-like passes: one look, the fully developed (Rayleigh) speckle of a real
+sonar. The closed-loop scenarios keep the milder default of :data:`PARAMETERS`."""
+
 SCENARIOS: Final[dict[str, Scenario]] = {
     s.name: s
     for s in (
@@ -262,9 +266,12 @@ SCENARIOS: Final[dict[str, Scenario]] = {
         ),
         Scenario(
             "survey",
-            "a manually driven pass along a pipe, with lateral and altitude oscillations (no control)",
+            "a manually driven pass along a pipe, partly buried, with lateral and altitude "
+            "oscillations and fully developed speckle, as in a sea trial (no control)",
             {
                 "duration_s": 300.0,
+                "speckle_looks": SEA_TRIAL_LOOKS,
+                "burial": 0.3,
                 "sway_amplitude_m": 0.6,
                 "sway_period_s": 80.0,
                 "altitude_amplitude_m": 0.4,
@@ -273,8 +280,8 @@ SCENARIOS: Final[dict[str, Scenario]] = {
         ),
         Scenario(
             "bottom-only",
-            "seabed without a pipe, for fitting the bottom distribution p1",
-            {"pipe_path": "none", "duration_s": 120.0},
+            "seabed without a pipe, for fitting the bottom distribution p1 (speckle as in survey)",
+            {"pipe_path": "none", "duration_s": 120.0, "speckle_looks": SEA_TRIAL_LOOKS},
         ),
     )
 }
