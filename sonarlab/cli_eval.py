@@ -105,6 +105,35 @@ def _labels_of(labels_file: Path, log_sha256: str) -> pd.DataFrame:
         return store.labels(log_sha256)
 
 
+def _checked_labels(labels_file: Path, log: Path, log_sha256: str, label_set: str | None) -> pd.DataFrame:
+    """The log's labels, with the label set checked before the (long) replay.
+
+    A log without labels is not an error (every scan is then unlabelled), but is said on stderr,
+    with the likely cause: labels are keyed by the log's SHA-256, so an edited or cut copy of a
+    labelled log has none.
+    """
+    labels = _labels_of(labels_file, log_sha256)
+    sets = sorted({str(s) for s in labels["label_set"]})
+    if not sets:
+        click.echo(
+            f"warning: {labels_file}: no labels for {log} (SHA-256 {log_sha256[:12]}...); labels "
+            "follow a log's bytes, so a copy that was cut or edited has none (see `sonarlab label "
+            "stats --store " + str(labels_file) + "`)",
+            err=True,
+        )
+    elif label_set is not None and label_set not in sets:
+        raise click.ClickException(
+            f"{labels_file}: {log} has no labels in label set {label_set!r}; its label sets are "
+            f"{', '.join(sets)}; choose one with --label-set"
+        )
+    elif label_set is None and len(sets) > 1:
+        raise click.ClickException(
+            f"{labels_file}: {log} has labels in {len(sets)} label sets ({', '.join(sets)}); "
+            "choose one with --label-set"
+        )
+    return labels
+
+
 def _replay(
     ctx: click.Context, opened: Log, model: BottomModel, half_angle: float | None, options: CriterionOptions
 ) -> pd.DataFrame:
@@ -122,6 +151,8 @@ def _replay(
 def _find_scan(opened: Log, index: int, half_angle: float | None) -> Scan:
     from sonarlab.scans import assemble_scans  # noqa: PLC0415
 
+    if index < 0:
+        raise click.ClickException(f"--scan {index}: a scan index is >= 0 (see `sonarlab scans`)")
     last = -1
     for found in assemble_scans(opened.pings(), _radians(half_angle)):
         last = found.index
@@ -213,7 +244,7 @@ def evaluate_cmd(
     opts = _options_with(model, divergence)
     opened = _open(ctx, log, **options)
     sha = opened.sha256()
-    labels = _labels_of(labels_file, sha)
+    labels = _checked_labels(labels_file, log, sha, label_set)
     results = _replay(ctx, opened, model, half_angle, opts)
     dead_band_rad = math.radians(dead_band)
     ev = evaluate(results, labels, label_set=label_set, dead_band_rad=dead_band_rad)
@@ -322,19 +353,17 @@ def plot_eps_angle(
     from sonarlab.criterion import BottomModel  # noqa: PLC0415
     from sonarlab.evaluate import evaluate  # noqa: PLC0415
     from sonarlab.plot import eps_angle  # noqa: PLC0415
+    from sonarlab.plot.evaluation import eps_label_for  # noqa: PLC0415
 
     _check_figure_path(output)
     model = BottomModel.load(model_file)
+    opts = _options_with(model, divergence)
     opened = _open(ctx, log, **options)
-    results = _replay(ctx, opened, model, half_angle, _options_with(model, divergence))
-    ev = evaluate(
-        results,
-        _labels_of(labels_file, opened.sha256()),
-        label_set=label_set,
-        dead_band_rad=math.radians(dead_band),
-    )
+    labels = _checked_labels(labels_file, log, opened.sha256(), label_set)
+    results = _replay(ctx, opened, model, half_angle, opts)
+    ev = evaluate(results, labels, label_set=label_set, dead_band_rad=math.radians(dead_band))
     click.echo(ev.headline())
-    _save(eps_angle(ev), output)
+    _save(eps_angle(ev, eps_label=eps_label_for(opts.divergence)), output)
 
 
 def _label_row(
@@ -495,6 +524,7 @@ def plot_hist(
 @_label_set_option
 @_half_angle_option
 @_dead_band_option
+@click.option("--divergence", type=_DIVERGENCE_CHOICE, help="D in eps (default: the model's, kl).")
 @_output_figure
 @_log_options
 @click.pass_context
@@ -507,6 +537,7 @@ def plot_series(
     label_set: str | None,
     half_angle: float | None,
     dead_band: float,
+    divergence: str | None,
     output: Path,
     **options: Any,
 ) -> None:
@@ -518,16 +549,21 @@ def plot_series(
     """
     from sonarlab.criterion import BottomModel  # noqa: PLC0415
     from sonarlab.plot import series  # noqa: PLC0415
+    from sonarlab.plot.evaluation import eps_label_for  # noqa: PLC0415
 
     _check_figure_path(output)
     model = BottomModel.load(model_file)
+    opts = _options_with(model, divergence)
     opened = _open(ctx, log, **options)
-    results = _replay(ctx, opened, model, half_angle, model.options)
-    labels = None if labels_file is None else _labels_of(labels_file, opened.sha256())
+    labels = None if labels_file is None else _checked_labels(labels_file, log, opened.sha256(), label_set)
+    results = _replay(ctx, opened, model, half_angle, opts)
+    eps_label = eps_label_for(opts.divergence)
     fig = (
-        series(results)
+        series(results, eps_label=eps_label)
         if labels is None
-        else series(results, labels, label_set=label_set, dead_band_rad=math.radians(dead_band))
+        else series(
+            results, labels, eps_label=eps_label, label_set=label_set, dead_band_rad=math.radians(dead_band)
+        )
     )
     _save(fig, output)
 

@@ -505,3 +505,84 @@ def test_counts_are_consistent_and_flip_with_eps(
     flipped = evaluate(results([-e for e in eps]), lab, dead_band_rad=math.radians(dead_band_deg))
     assert flipped.n_evaluated == ev.n_evaluated
     assert flipped.n_correct == ev.n_wrong
+
+
+def test_label_set_problems_are_found_before_the_replay(
+    campaign: Campaign, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sonarlab as sl
+    import sonarlab.cli_eval
+    from sonarlab.labels import LabelStore
+
+    def no_replay(*args: object, **kwargs: object) -> None:
+        raise AssertionError("replayed before checking the label set")
+
+    monkeypatch.setattr(sonarlab.cli_eval, "_replay", no_replay)
+    sha = sl.open_log(campaign.surveys[1]).sha256()
+    store_path = tmp_path / "two-sets.db"
+    with LabelStore(store_path) as store:
+        store.add(sha, T0, pipe_angle_rad=0.1, label_set="alice")
+        store.add(sha, T0, pipe_angle_rad=0.1, label_set="bob")
+    common = ["--labels", str(store_path), "--bottom", str(campaign.model)]
+    for command in (["evaluate"], ["plot", "eps-angle", "-o", str(tmp_path / "f.png")]):
+        out = run_cli(*command, str(campaign.surveys[1]), *common, ok=False)
+        assert f"{store_path}: {campaign.surveys[1]} has labels in 2 label sets (alice, bob)" in out
+        out = run_cli(*command, str(campaign.surveys[1]), *common, "--label-set", "carol", ok=False)
+        assert "has no labels in label set 'carol'; its label sets are alice, bob" in out
+
+
+def test_a_log_without_labels_is_said_on_stderr(campaign: Campaign, tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from sonarlab.cli import main
+    from sonarlab.labels import LabelStore
+
+    with LabelStore(tmp_path / "empty.db"):
+        pass
+    result = CliRunner().invoke(
+        main,
+        [
+            "-q",
+            "evaluate",
+            str(campaign.surveys[0]),
+            "--labels",
+            str(tmp_path / "empty.db"),
+            "--bottom",
+            str(campaign.model),
+            "--half-angle",
+            "30",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "no labels for" in result.stderr
+    assert "cut or edited" in result.stderr
+    assert result.stdout.startswith("0/0 correct sign")
+
+
+def test_plots_name_the_divergence_and_its_unit(
+    campaign: Campaign, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sonarlab.cli_eval
+    from sonarlab.criterion import DIVERGENCES
+    from sonarlab.plot.evaluation import EPS_LABEL, EPS_UNITS, eps_label_for
+
+    assert set(EPS_UNITS) == set(DIVERGENCES)
+    assert eps_label_for("kl") == EPS_LABEL
+    assert eps_label_for("hellinger").endswith("D = hellinger (dimensionless)")
+    with pytest.raises(ConfigError, match="unknown divergence 'x'"):
+        eps_label_for("x")
+    saved: list[str] = []
+    monkeypatch.setattr(
+        sonarlab.cli_eval, "_save", lambda fig, output: saved.append(fig.axes[0].get_ylabel())
+    )
+    common = ["--labels", str(campaign.labels), "--bottom", str(campaign.model), "--half-angle", "30"]
+    for command in ("eps-angle", "series"):
+        run_cli("plot", command, str(campaign.surveys[0]), *common, "--divergence", "chi2", "-o", "x.png")
+    assert saved == [eps_label_for("chi2")] * 2
+
+
+def test_a_negative_scan_index_is_refused_plainly(campaign: Campaign, tmp_path: Path) -> None:
+    out = run_cli(
+        "plot", "scan", str(campaign.surveys[0]), "--scan", "-1", "-o", str(tmp_path / "s.png"), ok=False
+    )
+    assert "--scan -1: a scan index is >= 0" in out

@@ -7,7 +7,7 @@ of the pipe centre marked by hand, with wrong left/right indications drawn as ``
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
@@ -20,10 +20,34 @@ if TYPE_CHECKING:
 
     from sonarlab.evaluate import Evaluation
 
-__all__ = ["EPS_LABEL", "eps_angle", "series"]
+__all__ = ["EPS_LABEL", "EPS_UNITS", "eps_angle", "eps_label_for", "series"]
 
 EPS_LABEL = r"$\varepsilon = D(v_+\|\hat{p}_1) - D(v_-\|\hat{p}_1)$ (nats)"
 """Axis label of eps; the unit is that of the divergence (nats for ``kl``, the paper's)."""
+
+EPS_UNITS: Final[dict[str, str]] = {
+    "kl": "nats",
+    "symmetric_kl": "nats",
+    "js": "nats",
+    "hellinger": "dimensionless",
+    "chi2": "dimensionless",
+}
+"""Unit of eps for each divergence of :data:`sonarlab.criterion.DIVERGENCES`."""
+
+
+def eps_label_for(divergence: str) -> str:
+    """The eps axis label for a divergence: :data:`EPS_LABEL` for ``kl``, else D named, with its unit.
+
+    Raises:
+        ConfigError: the divergence is unknown.
+    """
+    if divergence == "kl":
+        return EPS_LABEL
+    unit = EPS_UNITS.get(divergence)
+    if unit is None:
+        raise ConfigError(f"unknown divergence {divergence!r}", hint=f"choose from {', '.join(EPS_UNITS)}")
+    return rf"$\varepsilon = D(v_+\|\hat{{p}}_1) - D(v_-\|\hat{{p}}_1)$, D = {divergence} ({unit})"
+
 
 _JOINED = ("eps", "pipe_angle_rad", "evaluable", "correct")
 
