@@ -59,6 +59,11 @@ def _key_values(items: tuple[str, ...]) -> dict[str, str]:
     type=click.Path(file_okay=False, path_type=Path),
     help="Folder to save the trajectory and tracking-error figures in (PNG).",
 )
+@click.option(
+    "--truth-csv",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the per-scan ground truth as a labels CSV, for `sonarlab label import`.",
+)
 @click.pass_context
 def simulate(
     ctx: click.Context,
@@ -69,6 +74,7 @@ def simulate(
     seed: int,
     settings: tuple[str, ...],
     figures_dir: Path | None,
+    truth_csv: Path | None,
 ) -> None:
     """Simulate a scenario and write it as a log with its ground truth.
 
@@ -79,7 +85,7 @@ def simulate(
 
     \b
     Example:
-      sonarlab simulate survey -o survey.mcap --seed 1
+      sonarlab simulate survey -o survey.mcap --seed 1 --truth-csv survey-truth.csv
       sonarlab simulate straight -o straight.mcap --set duration_s=120 --figures figs
     """
     from sonarlab.sim import parse_params  # noqa: PLC0415
@@ -100,6 +106,11 @@ def simulate(
     err = run.final_error_m
     if math.isfinite(err):
         click.echo(f"final error  {err:.3f} m (|e_traj| at the last ping)")
+    if truth_csv is not None:
+        from sonarlab.sim import truth_labels  # noqa: PLC0415
+
+        truth_labels(output).to_csv(truth_csv, index=False)
+        click.echo(f"truth labels {truth_csv} (sonarlab label import {truth_csv} --log {output})")
     if figures_dir is not None:
         from sonarlab import plot  # noqa: PLC0415
 

@@ -20,18 +20,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Final
 
-if TYPE_CHECKING:
-    import pandas as pd
+from sonarlab.sim.truth import TRUTH_LABEL_SET
 
+if TYPE_CHECKING:
     from sonarlab.evaluate import Evaluation
 
-__all__ = ["DEMO_SEEDS", "DemoResult", "run_demo", "truth_labels"]
+__all__ = ["DEMO_SEEDS", "DemoResult", "run_demo"]
 
 DEMO_SEEDS: Final = {"bottom-only": 0, "survey": 1}
 """Seeds of the two simulated passes."""
-
-TRUTH_LABEL_SET: Final = "truth"
-"""Label set of the simulator's ground truth in the demo's store."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,52 +60,6 @@ class DemoResult:
     commands: tuple[str, ...]
 
 
-def truth_labels(path: str | Path) -> pd.DataFrame:
-    """The simulator's per-scan ground truth of a log, as rows of a labels CSV.
-
-    Reads the ``/sonarlab/truth`` stream that :meth:`sonarlab.sim.SimRun.write` puts beside the
-    pings. Scans with the pipe in view become ``pipe_angle`` labels (the angle of the pipe's
-    centre in the scan plane), the others ``absent``; each at the middle of its scan, with the
-    scan's bounds, ``source=simulator``, ``annotator=simulator`` and label set ``truth``.
-
-    Args:
-        path: A log written by the simulator.
-
-    Returns:
-        A frame with the columns ``t_ns``, ``scan_index``, ``t_start_ns``, ``t_end_ns``,
-        ``kind``, ``pipe_angle_rad``, ``annotator``, ``label_set``, ``source``, ready for
-        :meth:`sonarlab.labels.LabelStore.import_csv` once written with ``to_csv(index=False)``.
-
-    Raises:
-        ConfigError: the log holds no simulator truth.
-    """
-    import pandas as pd  # noqa: PLC0415
-
-    from sonarlab.io.extra import read_extra  # noqa: PLC0415
-    from sonarlab.sim import TRUTH_TOPIC  # noqa: PLC0415
-
-    rows = []
-    for _t, rec in read_extra(path, TRUTH_TOPIC):
-        raw = rec.get("pipe_angle_rad")
-        angle = float(raw) if isinstance(raw, int | float) else None
-        visible = angle is not None and bool(rec.get("pipe_visible", True))
-        start, end = int(rec["t_start_ns"]), int(rec["t_end_ns"])
-        rows.append(
-            {
-                "t_ns": start + (end - start) // 2,
-                "scan_index": int(rec["scan_index"]),
-                "t_start_ns": start,
-                "t_end_ns": end,
-                "kind": "pipe_angle" if visible else "absent",
-                "pipe_angle_rad": angle if visible else None,
-                "annotator": "simulator",
-                "label_set": TRUTH_LABEL_SET,
-                "source": "simulator",
-            }
-        )
-    return pd.DataFrame(rows)
-
-
 def run_demo(
     out_dir: str | Path, *, progress: bool = True, echo: Callable[[str], None] = print
 ) -> DemoResult:
@@ -129,7 +80,7 @@ def run_demo(
     from sonarlab.labels import LabelStore  # noqa: PLC0415
     from sonarlab.replay import fit_bottom, replay  # noqa: PLC0415
     from sonarlab.report import build  # noqa: PLC0415
-    from sonarlab.sim import simulate  # noqa: PLC0415
+    from sonarlab.sim import simulate, truth_labels  # noqa: PLC0415
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -195,7 +146,7 @@ def run_demo(
 
     commands = (
         f"sonarlab simulate bottom-only -o {bottom_log} --seed {DEMO_SEEDS['bottom-only']}",
-        f"sonarlab simulate survey -o {survey_log} --seed {DEMO_SEEDS['survey']}",
+        f"sonarlab simulate survey -o {survey_log} --seed {DEMO_SEEDS['survey']} --truth-csv {truth_csv}",
         f"sonarlab bottom fit {bottom_log} -o {model_path}",
         f"sonarlab label import {truth_csv} --log {survey_log} --store {store_path}",
         f"sonarlab replay {survey_log} --bottom {model_path} -o {results_path}",

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import re
+import shlex
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 
 from sonarlab.cli import main
-from sonarlab.demo import run_demo, truth_labels
+from sonarlab.demo import run_demo
 from sonarlab.labels import LabelStore
+from sonarlab.sim import truth_labels
 
 
 @pytest.fixture(scope="module")
@@ -50,6 +52,31 @@ def test_demo_labels_are_the_simulator_truth(demo_dir: tuple[Path, str]) -> None
     assert len(labels) == len(truth) > 0
     assert set(labels["source"]) == {"simulator"}
     assert labels["pipe_angle_rad"].notna().sum() == truth["pipe_angle_rad"].notna().sum()
+
+
+def test_the_commands_by_hand_give_the_same_headline(demo_dir: tuple[Path, str], tmp_path: Path) -> None:
+    _, out = demo_dir
+    commands = out.split("each step by hand:", 1)[1].split("\n")
+    commands = [c.strip() for c in commands if c.strip().startswith("sonarlab ")]
+    assert [c.split()[1] for c in commands] == [
+        "simulate",
+        "simulate",
+        "bottom",
+        "label",
+        "replay",
+        "evaluate",
+        "report",
+    ]
+    by_hand = tmp_path / "hand"
+    final = ""
+    for command in commands:
+        args = shlex.split(command.replace(str(demo_dir[0]), str(by_hand)))[1:]
+        (by_hand).mkdir(exist_ok=True)
+        result = CliRunner().invoke(main, ["-q", *args])
+        assert result.exit_code == 0, f"{command}\n{result.output}"
+        final = result.output if args[0] == "evaluate" else final
+    headline = [line for line in out.splitlines() if "correct sign" in line][-1]
+    assert final.splitlines()[0] == headline
 
 
 def test_run_demo_returns_what_it_made(tmp_path: Path) -> None:

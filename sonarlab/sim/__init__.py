@@ -21,16 +21,19 @@ from sonarlab.sim.scenarios import (
     parse_params,
     simulate,
 )
+from sonarlab.sim.truth import TRUTH_LABEL_SET, truth_labels
 
 __all__ = [
     "EPOCH_NS",
     "PARAMETERS",
     "SCENARIOS",
     "TRACK_TOPIC",
+    "TRUTH_LABEL_SET",
     "TRUTH_TOPIC",
     "Parameter",
     "Scenario",
     "SimRun",
     "parse_params",
     "simulate",
+    "truth_labels",
 ]
