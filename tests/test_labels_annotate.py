@@ -153,3 +153,29 @@ def test_window_driven_by_synthetic_events(tmp_path: Path, scans: list[Scan], sh
             assert other.labels(sha)["kind"].tolist() == ["pipe_angle", "absent"]
         press(fig, "q")
         assert ann.done
+
+
+def test_a_mark_the_store_refuses_is_shown_not_lost_silently(
+    tmp_path: Path, scans: list[Scan], sha: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from sonarlab.errors import LabelStoreError
+
+    with LabelStore(tmp_path / "labels.db") as store:
+        ann = Annotator(store, scans, sha, annotator="ann")
+        fig = Figure()
+        FigureCanvasAgg(fig)
+        window = AnnotatorWindow(ann, figure=fig)
+        fig.canvas.draw()
+
+        def busy(*args: object, **kwargs: object) -> int:
+            raise LabelStoreError("the label store refused the operation (database is locked)")
+
+        monkeypatch.setattr(store, "add", busy)
+        click(fig, window.main_ax, 1.0, 3.0)  # headless, a raising callback would fail the test
+        assert ann.status.startswith("NOT SAVED: the label store refused")
+        assert ann.position == 0  # still on the scan that is not labelled
+        press(fig, "a")
+        assert ann.status.startswith("NOT SAVED")
+        assert any("NOT SAVED" in t.get_text() for t in fig.texts)
+        monkeypatch.undo()
+        assert store.labels(sha).empty

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
+from sonarlab.errors import SonarlabError
 from sonarlab.labels.store import LabelStore, default_annotator
 
 if TYPE_CHECKING:
@@ -346,15 +347,30 @@ class AnnotatorWindow:
         toolbar = self.figure.canvas.toolbar
         if toolbar is not None and toolbar.mode:
             return  # zooming or panning, not marking
-        self.annotator.click(event.xdata, event.ydata)
+        self._guarded(lambda: self.annotator.click(event.xdata, event.ydata))
         self.redraw()
+
+    def _guarded(self, action: Callable[[], object]) -> object:
+        """Run an action; a store error goes on the status line instead of a traceback on stderr.
+
+        matplotlib prints an exception raised in a callback to the terminal and carries on, so
+        the annotator would believe a mark was saved when it was not (store busy, disk full).
+        """
+        try:
+            return action()
+        except SonarlabError as err:
+            self.annotator.status = f"NOT SAVED: {err}"
+            return None
 
     def _on_key(self, event: Event) -> None:
         from matplotlib.backend_bases import KeyEvent  # noqa: PLC0415
 
         if not isinstance(event, KeyEvent):
             return
-        if self.annotator.key(event.key):
+        handled = self._guarded(lambda: self.annotator.key(event.key))
+        if handled is None:  # the store refused: show why
+            self.redraw()
+        elif handled:
             if self.annotator.done:
                 import matplotlib.pyplot as plt  # noqa: PLC0415
 
