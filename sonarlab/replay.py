@@ -73,6 +73,8 @@ _SPAN_FIELDS: tuple[tuple[str, str], ...] = (
 _SCORE_FIELDS: tuple[str, ...] = ("eps", "d_pos", "d_neg", "n_pos", "n_neg", "status", "eps_low", "eps_high")
 _CHUNK_SCANS = 256
 """Scans evaluated together: enough to amortize numpy's per-call cost, few enough to stream."""
+_CHUNK_PINGS = 1 << 16
+"""A chunk ends early once its scans span this many pings (scans may be long: a resting head)."""
 
 
 def parse_scan_range(text: str) -> tuple[int | None, int | None]:
@@ -222,13 +224,16 @@ def _half_counts(
     return counts[:, 0], counts[:, 1]
 
 
-def _chunks(spans: Iterable[ScanSpan], size: int) -> Iterator[list[ScanSpan]]:
+def _chunks(spans: Iterable[ScanSpan], size: int, most_pings: int) -> Iterator[list[ScanSpan]]:
+    """Runs of ``size`` spans, or fewer holding ``most_pings`` pings (memory stays bounded)."""
     chunk: list[ScanSpan] = []
+    held = 0
     for span in spans:
         chunk.append(span)
-        if len(chunk) == size:
+        held += span.last + 1 - span.first
+        if len(chunk) == size or held >= most_pings:
             yield chunk
-            chunk = []
+            chunk, held = [], 0
     if chunk:
         yield chunk
 
@@ -273,7 +278,7 @@ def replay(
             pool.shutdown(wait=False)
             store = _PingStore(model)
             spans = scan_spans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
-            for chunk in _chunks(spans, _CHUNK_SCANS):
+            for chunk in _chunks(spans, _CHUNK_SCANS, _CHUNK_PINGS):
                 c_pos, c_neg = _half_counts(chunk, store, opts, model.n_symbols)
                 meta = {
                     name: np.array([getattr(s, attr) for s in chunk], dtype=_DTYPES[name])

@@ -180,7 +180,10 @@ def test_replay_of_a_log_gives_exactly_the_per_scan_results(
 ) -> None:
     # replay() evaluates chunks of scan spans from symbols computed per reader batch; the plain
     # path assembles every scan with its intensities and evaluates it alone. Same numbers, bit for bit.
-    monkeypatch.setattr(importlib.import_module("sonarlab.replay"), "_CHUNK_SCANS", chunk)
+    module = importlib.import_module("sonarlab.replay")
+    monkeypatch.setattr(module, "_CHUNK_SCANS", chunk)
+    if chunk == 3:
+        monkeypatch.setattr(module, "_CHUNK_PINGS", 50)  # chunks cut by their pings as well
     log = sl.open_log(FIXTURE_LOG)
     model = fit_bottom(log, half_angle_rad=half)
     table = replay(log, model, half_angle_rad=half, options=options)
