@@ -66,6 +66,18 @@ def _store(path: Path, *, create: bool = False) -> LabelStore:
     return LabelStore(path)
 
 
+def _check_label_set(store: LabelStore, store_path: Path, sha: str, label_set: str | None) -> None:
+    """Refuse a --label-set the log has no revision in (a typo must not look like "no labels")."""
+    if label_set is None:
+        return
+    sets = store.label_sets(sha)
+    if label_set not in sets:
+        raise click.ClickException(
+            f"{store_path}: log {sha[:12]} has no label set {label_set!r}; "
+            + (f"its label sets are {', '.join(sets)}" if sets else "it has no labels in this store")
+        )
+
+
 def _log_sha(ctx: click.Context, log: str, options: dict[str, Any]) -> str:
     """The SHA-256 of LOG: a log file or folder, or a SHA-256 the store already knows."""
     if not Path(log).exists() and _SHA256.fullmatch(log):
@@ -282,6 +294,7 @@ def list_cmd(
     sha = _log_sha(ctx, log, options)
     with _store(store_path) as store:
         frame = store.labels(sha, label_set)
+        _check_label_set(store, store_path, sha, label_set)
     if fmt == "csv":
         click.echo(frame.to_csv(index=False), nl=False)
     elif fmt == "json":
@@ -312,6 +325,7 @@ def history_cmd(
     sha = _log_sha(ctx, log, options)
     with _store(store_path) as store:
         frame = store.history(sha, t_ns, label_set)
+        _check_label_set(store, store_path, sha, label_set)
     if frame.empty:
         click.echo(f"no labels at t_ns {t_ns} for log {sha[:12]}")
         return

@@ -134,3 +134,18 @@ def test_annotate_wires_the_window_to_the_store(tmp_path: Path, monkeypatch: pyt
         assert labels["kind"].tolist() == ["absent", "pipe_angle"]
         assert set(labels["annotator"]) == {"me"}
         assert s.logs()["format"].tolist() == ["csv"]
+
+
+def test_a_label_set_the_log_does_not_have_is_an_error_not_an_empty_list(tmp_path: Path, marks: Path) -> None:
+    store = str(tmp_path / "labels.db")
+    run("label", "import", str(marks), "--log", str(DEMO), "--store", store)
+    out = run("label", "list", str(DEMO), "--store", store, "--label-set", "alcie", ok=False)
+    assert "has no label set 'alcie'; its label sets are alice, bob" in out
+    out = run("label", "history", str(DEMO), "--t-ns", "1", "--store", store, "--label-set", "x", ok=False)
+    assert "has no label set 'x'" in out
+    # a set whose labels were all retracted exists: it lists nothing, without an error
+    sha = open_log(DEMO, progress=False).sha256()
+    with LabelStore(store) as s:
+        for t in s.labels(sha, "bob")["t_ns"]:
+            s.retract(sha, int(t), label_set="bob")
+    assert "no labels for log" in run("label", "list", str(DEMO), "--store", store, "--label-set", "bob")
