@@ -106,6 +106,7 @@ def test_a_bad_row_refuses_the_whole_file_with_its_line(
     with pytest.raises(LabelStoreError, match=rf"marks\.csv:3: .*{match}.*nothing was imported"):
         store.import_csv(csv_file, log=demo)
     assert store.labels(None).empty
+    assert store.logs().empty  # a refused file leaves no trace, not even the log's metadata
 
 
 def test_duplicates_and_skip_bad(store: LabelStore, demo: Log, tmp_path: Path) -> None:

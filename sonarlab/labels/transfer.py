@@ -361,7 +361,7 @@ def import_csv(
     scans: _Scans | None = None
     log_sha: str | None = None
     if log is not None:
-        log_sha = store.register_log(log)
+        log_sha = log.sha256()  # registered with the rows, so a refused file leaves no trace
         scans = _Scans(scan_bounds(log, half_angle_rad))
 
     bad = []
@@ -382,6 +382,8 @@ def import_csv(
     written: list[int] = []
     unchanged = 0
     with store.atomic():
+        if log is not None:
+            store.register_log(log)
         for line, revision in good:
             try:
                 with store.atomic():
