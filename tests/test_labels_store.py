@@ -237,6 +237,62 @@ def test_nested_atomic_is_a_savepoint(store: LabelStore) -> None:
     assert store.labels(SHA)["t_ns"].tolist() == [1]
 
 
+class _FailingConnection:
+    """A connection whose statements starting with ``fail_on`` raise, as a full disk would."""
+
+    def __init__(self, conn: sqlite3.Connection, fail_on: str) -> None:
+        self._conn = conn
+        self.fail_on = fail_on
+
+    def execute(self, sql: str, *args: Any) -> Any:
+        if sql.lstrip().upper().startswith(self.fail_on):
+            raise sqlite3.OperationalError("database or disk is full")
+        return self._conn.execute(sql, *args)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._conn, name)
+
+
+def _add_then_rewrite(store: LabelStore) -> None:
+    with store.atomic():
+        store.add(SHA, 2, side="left")
+        store._conn.execute("UPDATE annotations SET side = 'right'")
+
+
+def test_a_database_error_inside_a_write_is_a_label_store_error(store: LabelStore) -> None:
+    store.add(SHA, 1, side="left")
+    with pytest.raises(LabelStoreError, match=r"labels\.db: .*append-only.*nothing of it was written"):
+        _add_then_rewrite(store)
+    assert store.labels(SHA)["t_ns"].tolist() == [1]
+    real = store._conn
+    store._conn = _FailingConnection(real, "INSERT INTO ANNOTATIONS")  # type: ignore[assignment]
+    with pytest.raises(LabelStoreError, match="disk is full"):
+        store.add(SHA, 3, side="left")
+    store._conn = real
+    store.add(SHA, 4, side="right")  # the store is still usable
+    assert store.labels(SHA)["t_ns"].tolist() == [1, 4]
+
+
+def test_a_failed_commit_leaves_no_open_transaction(store: LabelStore) -> None:
+    real = store._conn
+    store._conn = _FailingConnection(real, "COMMIT")  # type: ignore[assignment]
+    with pytest.raises(LabelStoreError, match=r"disk is full\); nothing of it was written"):
+        store.add(SHA, 1, side="left")
+    store._conn = real
+    assert not real.in_transaction
+    store.add(SHA, 2, side="right")  # would fail with "cannot start a transaction within a transaction"
+    assert store.labels(SHA)["t_ns"].tolist() == [2]
+
+
+def test_a_read_error_is_a_label_store_error(store: LabelStore) -> None:
+    store.add(SHA, 1, side="left")
+    real = store._conn
+    store._conn = _FailingConnection(real, "SELECT * FROM ANNOTATIONS")  # type: ignore[assignment]
+    with pytest.raises(LabelStoreError, match=r"labels\.db: the label store refused .*disk is full"):
+        store.labels(SHA)
+    store._conn = real
+
+
 def test_the_store_uses_wal_and_foreign_keys(store: LabelStore) -> None:
     conn = store._conn
     assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
@@ -495,3 +551,28 @@ def test_values_taken_from_a_frame_are_accepted(store: LabelStore) -> None:
     assert len(store.history(SHA, 5)) == 2
     with pytest.raises(LabelStoreError, match="t_ns must be an integer"):
         store.add(SHA, float(1_780_308_000_000_000_001), side="left")  # type: ignore[arg-type]
+
+
+def test_opening_waits_for_another_process_creating_the_store(tmp_path: Path) -> None:
+    import threading
+
+    path = tmp_path / "fresh.db"
+    other = sqlite3.connect(path, isolation_level=None)
+    other.execute("BEGIN IMMEDIATE")  # as a process creating or migrating the store holds it
+    # SQLite refuses a change of journal mode at once while the lock is held, busy timeout or not
+    with pytest.raises(LabelStoreError, match=r"fresh\.db: the label store stayed locked .* for 0\.2 s"):
+        LabelStore(path, timeout_s=0.2)
+    opened: list[int] = []
+
+    def open_it() -> None:
+        with LabelStore(path, timeout_s=60) as s:
+            opened.append(s.schema_version)
+
+    thread = threading.Thread(target=open_it)
+    thread.start()
+    thread.join(0.3)
+    assert opened == []  # still waiting for the lock
+    other.execute("ROLLBACK")
+    other.close()
+    thread.join()
+    assert opened == [SCHEMA_VERSION]

@@ -30,6 +30,7 @@ import operator
 import os
 import re
 import sqlite3
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, fields
@@ -367,16 +368,19 @@ class LabelStore:
             conn.row_factory = sqlite3.Row
             conn.execute(f"PRAGMA busy_timeout = {int(timeout_s * 1000)}")
             conn.execute("PRAGMA foreign_keys = ON")
-            conn.execute("PRAGMA journal_mode = WAL")
+            _use_wal(conn, self.path, timeout_s)
             # A committed label must survive a crash of the machine, not only of the process.
             conn.execute("PRAGMA synchronous = FULL")
             self.schema_version = migrate(conn, str(self.path))
         except sqlite3.DatabaseError as err:
             conn.close()
+            locked = isinstance(err, sqlite3.OperationalError) and "locked" in str(err)
             raise LabelStoreError(
                 f"cannot read the label store ({err})",
                 path=self.path,
-                hint="check that the file is a sonarlab label store",
+                hint="retry when the other program writing to it is done"
+                if locked
+                else "check that the file is a sonarlab label store",
             ) from err
         except BaseException:
             conn.close()
@@ -414,17 +418,37 @@ class LabelStore:
         self._depth = depth + 1
         try:
             yield
-        except BaseException:
+        except BaseException as err:
             self._depth = depth
-            if depth == 0:
-                conn.execute("ROLLBACK")
-            else:
-                conn.execute(f"ROLLBACK TO sp{depth}")
-                conn.execute(f"RELEASE sp{depth}")
+            self._roll_back(depth)
+            if isinstance(err, sqlite3.Error):
+                raise self._error(err) from err
             raise
         self._depth = depth
-        with self._translate():
+        try:
             conn.execute("COMMIT" if depth == 0 else f"RELEASE sp{depth}")
+        except sqlite3.Error as err:
+            # A failed COMMIT (disk full, I/O error) can leave the transaction open: close it, so
+            # the store stays usable, and nothing of the block is half written.
+            self._roll_back(depth)
+            raise self._error(err) from err
+
+    def _roll_back(self, depth: int) -> None:
+        conn = self._conn
+        if not conn.in_transaction:
+            return  # SQLite already rolled the transaction back
+        if depth == 0:
+            conn.execute("ROLLBACK")
+        else:
+            conn.execute(f"ROLLBACK TO sp{depth}")
+            conn.execute(f"RELEASE sp{depth}")
+
+    def _error(self, err: sqlite3.Error) -> LabelStoreError:
+        return LabelStoreError(
+            f"the label store refused the operation ({err}); nothing of it was written",
+            path=self.path,
+            hint="if another program holds the store, retry when it is done",
+        )
 
     @contextmanager
     def _translate(self) -> Iterator[None]:
@@ -688,8 +712,8 @@ class LabelStore:
     def _rows(self, where: str, params: Sequence[object]) -> list[dict[str, Any]]:
         # ``where`` is built here from fixed text; values are bound with ?.
         query = f"SELECT * FROM annotations AS a WHERE {where} ORDER BY a.id"  # noqa: S608
-        rows = self._conn.execute(query, params)
-        return [dict(r) for r in rows]
+        with self._translate():
+            return [dict(r) for r in self._conn.execute(query, params)]
 
     def labels(self, log_sha256: str | None, label_set: str | None = None) -> pd.DataFrame:
         """The current labels of a log, one row per labelled scan and label set.
@@ -800,6 +824,33 @@ class LabelStore:
         from sonarlab.labels.transfer import export_json  # noqa: PLC0415
 
         return export_json(self, path)
+
+
+def _use_wal(conn: sqlite3.Connection, path: Path, timeout_s: float) -> None:
+    """Switch the store to WAL, waiting for other processes' transactions like any write would.
+
+    SQLite does not call the busy handler for a change of journal mode: while another process
+    holds a write transaction (one creating or migrating the store, say) the pragma fails at once
+    with "database is locked". It is retried here until ``timeout_s``.
+    """
+    deadline = time.monotonic() + timeout_s
+    delay = 0.002
+    while True:
+        try:
+            conn.execute("PRAGMA journal_mode = WAL")
+        except sqlite3.OperationalError as err:
+            if "locked" not in str(err) and "busy" not in str(err):
+                raise
+            if time.monotonic() >= deadline:
+                raise LabelStoreError(
+                    f"the label store stayed locked by another program for {timeout_s:g} s",
+                    path=path,
+                    hint="retry when the other program (an import, an annotator) is done",
+                ) from err
+            time.sleep(delay)
+            delay = min(2 * delay, 0.1)
+        else:
+            return
 
 
 def _replace(revision: Revision, **changes: object) -> Revision:
