@@ -574,7 +574,7 @@ def plot_series(
     "--pipe",
     "pipe_file",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="CSV of the pipe axis with columns x_m, y_m (metres).",
+    help="CSV of the pipe axis with columns x_m (north), y_m (east), in metres, as the simulator's scene.",
 )
 @click.option("--error", "show_error", is_flag=True, help="Plot the tracking error over time instead.")
 @_output_figure

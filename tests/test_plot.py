@@ -66,15 +66,28 @@ def test_track_against_the_pipe(tmp_path: Path) -> None:
     fig = slp.track(tr, pipe)
     ax = fig.axes[0]
     assert ax.get_aspect() == 1.0
-    assert ax.get_xlabel() == "x (m)"
-    assert ax.get_ylabel() == "y (m)"
+    assert ax.get_xlabel() == "east, y (m)"
+    assert ax.get_ylabel() == "north, x (m)"
     drawn = [ln.get_label() for ln in ax.get_lines()]
     assert drawn[:2] == ["pipe", "vehicle trajectory"]
     np.testing.assert_allclose(
-        np.asarray(ax.get_lines()[1].get_xydata(), dtype=np.float64), tr[["x_m", "y_m"]].to_numpy()
+        np.asarray(ax.get_lines()[1].get_xydata(), dtype=np.float64), tr[["y_m", "x_m"]].to_numpy()
     )
     fig.savefig(tmp_path / "track.png")
     assert (tmp_path / "track.png").stat().st_size > 1000
+
+
+def test_a_turn_to_starboard_is_clockwise_on_the_map() -> None:
+    # Heading north (x), then turning to starboard: east (y) grows. Seen from above on a chart
+    # (east right, north up) that is a clockwise turn, as a helmsman sees it.
+    phi = np.linspace(0.0, math.pi / 2, 50)
+    north = np.concatenate([np.linspace(-10.0, 0.0, 20), 5.0 * np.sin(phi)])
+    east = np.concatenate([np.zeros(20), 5.0 * (1.0 - np.cos(phi))])
+    tr = pd.DataFrame({"t_ns": np.arange(70, dtype=np.int64), "x_m": north, "y_m": east})
+    line = slp.track(tr, np.zeros((0, 2))).axes[0].get_lines()[0]
+    xy = np.asarray(line.get_xydata(), dtype=np.float64)
+    d1, d2 = xy[10] - xy[0], xy[-1] - xy[-10]
+    assert d1[0] * d2[1] - d1[1] * d2[0] < 0  # negative cross product: clockwise on the figure
 
 
 def test_tracking_error_over_time() -> None:

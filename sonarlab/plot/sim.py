@@ -40,16 +40,21 @@ def track(
 ) -> Figure:
     """Plan view of a simulated run: the trajectory against the pipe (paper Figs. 10, 12, 14).
 
+    The simulator's frame has ``x`` north and ``y`` east (yaw from north towards east), so the
+    map is drawn as a chart is: east to the right, north up. A turn to starboard is then a
+    clockwise turn on the figure (drawing ``x`` to the right and ``y`` up would mirror it).
+
     Args:
-        track: The vehicle's track, one row per time step: ``t_ns`` (ns), ``x_m``, ``y_m``
-            (metres, in the scene's plane frame); ``yaw_rad`` is used for heading ticks if present.
-        pipe_xy: The pipe's axis as a polyline, float[n, 2] of (x, y) in metres.
+        track: The vehicle's track, one row per time step: ``t_ns`` (ns), ``x_m`` (north),
+            ``y_m`` (east), in metres in the scene's frame.
+        pipe_xy: The pipe's axis as a polyline, float[n, 2] of (x north, y east) in metres.
         title: Figure title (default: ``trajectory against the pipe``).
         figsize: Figure size in inches.
 
     Returns:
-        A figure with one axes in metres at equal aspect: the pipe (thick grey; left out when
-        ``pipe_xy`` is empty), the trajectory (blue) and its start (a circle) and end (a square).
+        A figure with one axes in metres at equal aspect, east (``y_m``) across and north
+        (``x_m``) up: the pipe (thick grey; left out when ``pipe_xy`` is empty), the trajectory
+        (blue) and its start (a circle) and end (a square).
 
     Raises:
         ConfigError: a column is missing or ``pipe_xy`` is not (n, 2).
@@ -60,21 +65,21 @@ def track(
     pipe = np.asarray(pipe_xy, dtype=np.float64)
     if pipe.ndim != 2 or pipe.shape[1] != 2:
         raise ConfigError(f"pipe_xy must have shape (n, 2) in metres, got {pipe.shape}")
-    x = track["x_m"].to_numpy(np.float64)
-    y = track["y_m"].to_numpy(np.float64)
+    north = track["x_m"].to_numpy(np.float64)
+    east = track["y_m"].to_numpy(np.float64)
     fig = Figure(figsize=figsize, layout="constrained")
     ax = fig.add_subplot()
     if len(pipe):
         ax.plot(
-            pipe[:, 0], pipe[:, 1], color="0.45", linewidth=6, alpha=0.6, solid_capstyle="round", label="pipe"
+            pipe[:, 1], pipe[:, 0], color="0.45", linewidth=6, alpha=0.6, solid_capstyle="round", label="pipe"
         )
-    ax.plot(x, y, color="tab:blue", linewidth=1.5, label="vehicle trajectory")
-    if len(x):
-        ax.plot(x[:1], y[:1], "o", color="tab:blue", markersize=7, label="start")
-        ax.plot(x[-1:], y[-1:], "s", color="tab:blue", markersize=6, label="end")
+    ax.plot(east, north, color="tab:blue", linewidth=1.5, label="vehicle trajectory")
+    if len(north):
+        ax.plot(east[:1], north[:1], "o", color="tab:blue", markersize=7, label="start")
+        ax.plot(east[-1:], north[-1:], "s", color="tab:blue", markersize=6, label="end")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
+    ax.set_xlabel("east, y (m)")
+    ax.set_ylabel("north, x (m)")
     ax.set_title(title or "trajectory against the pipe")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best", fontsize="small")
@@ -93,7 +98,8 @@ def tracking_error(
         figsize: Figure size in inches.
 
     Returns:
-        A figure of ``e_traj_m`` (m) against the time since the first row (s), with the zero line.
+        A figure of ``e_traj_m`` (m; positive with the vehicle to the right of the pipe, looking
+        along it) against the time since the first row (s), with the zero line.
 
     Raises:
         ConfigError: a column is missing.
@@ -109,7 +115,7 @@ def tracking_error(
     ax.axhline(0.0, color="0.5", linewidth=0.8)
     ax.plot(t_s, err, color="tab:red", linewidth=1.2)
     ax.set_xlabel("time since start (s)")
-    ax.set_ylabel("tracking error e_traj (m)")
+    ax.set_ylabel("tracking error e_traj (m, + = right of the pipe)")
     ax.set_title(title or "tracking error")
     ax.grid(True, alpha=0.3)
     return fig
