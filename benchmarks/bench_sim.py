@@ -63,7 +63,8 @@ def main() -> None:
     wall, cpu, run = timed(lambda: simulate("straight", 0, duration_s=duration, n_samples=args.samples), 1)
     n = len(run.pings)  # type: ignore[attr-defined]
     print(f"straight (closed loop, incl. a 120 s bottom-only pass): {n:,} pings")
-    print(f"  wall {wall:6.2f} s   cpu {cpu:6.2f} s   {n / wall:,.0f} pings/s")
+    print(f"  wall {wall:6.2f} s   cpu {cpu:6.2f} s   {n / wall:,.0f} pings/s", end="   ")
+    print(f"final |e_traj| {run.final_error_m:.3f} m")  # type: ignore[attr-defined]
 
 
 def agreement(seeds: int, settings: list[str]) -> None:

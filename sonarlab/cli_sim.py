@@ -106,6 +106,8 @@ def simulate(
     err = run.final_error_m
     if math.isfinite(err):
         click.echo(f"final error  {err:.3f} m (|e_traj| at the last ping)")
+    elif len(run.pipe_xy):
+        click.echo("final error  none: the vehicle ended past the end of the pipe (see pipe_length_m)")
     if truth_csv is not None:
         from sonarlab.sim import truth_labels  # noqa: PLC0415
 

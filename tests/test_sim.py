@@ -15,7 +15,14 @@ from sonarlab.io import read_extra
 from sonarlab.replay import RESULT_COLUMNS, replay
 from sonarlab.sim import EPOCH_NS, PARAMETERS, SCENARIOS, TRUTH_TOPIC, SimRun, parse_params, simulate
 from sonarlab.sim.scene import Material, Scene, pipe_path, project_on_polyline
-from sonarlab.sim.sonar import SonarConfig, first_hits, scan_bounds, sweep_angles, synthesize
+from sonarlab.sim.sonar import (
+    SonarConfig,
+    first_hits,
+    pings_per_chunk,
+    scan_bounds,
+    sweep_angles,
+    synthesize,
+)
 from sonarlab.sim.vehicle import PDController
 
 H = 2.0
@@ -56,7 +63,7 @@ def test_sloped_seabed_range_meets_the_plane() -> None:
     np.testing.assert_allclose(rng_m[:, 0], H / (np.cos(theta) + gy * np.sin(theta)), rtol=1e-12)
 
 
-@pytest.mark.parametrize("burial", [0.0, 0.25, 0.5])
+@pytest.mark.parametrize("burial", [0.0, 0.25, 0.5, 0.9])
 def test_top_of_pipe_below_the_vehicle_is_at_altitude_minus_exposed_height(burial: float) -> None:
     rng_m, _, on_pipe, *_ = hits(scene(0.0, burial=burial), np.zeros(1))
     assert on_pipe[0, 0]
@@ -71,6 +78,62 @@ def test_pipe_casts_a_shadow_and_is_missed_beside_it() -> None:
     assert hit_angles.min() > math.atan(0.2 / H) - 0.02
     assert hit_angles.max() < math.atan(0.4 / (H - 0.2)) + 0.02
     assert not on_pipe[theta < 0].any()
+
+
+@pytest.mark.parametrize("skew_deg", [0.0, 30.0, 50.0])
+def test_an_oblique_scan_plane_cuts_the_pipe_in_an_ellipse(skew_deg: float) -> None:
+    # A vertical plane at angle phi to the pipe's normal plane cuts the cylinder of radius a in an
+    # ellipse of horizontal semi-axis A = a / cos(phi); from a height h above the axis the
+    # tangent rays are at tan(theta) = A / sqrt(h^2 - a^2), so the beam sees a wider pipe.
+    a, phi = 0.1, math.radians(skew_deg)
+    theta = np.radians(np.linspace(-10.0, 10.0, 4001))
+    sonar = SonarConfig(n_rays=1, skew_rad=phi)
+    _, _, on_pipe, *_ = hits(scene(0.0), theta, sonar)
+    edge = float(np.abs(theta[on_pipe[:, 0]]).max())
+    h = H - a
+    assert edge == pytest.approx(math.atan(a / math.cos(phi) / math.sqrt(h * h - a * a)), abs=1e-4)
+
+
+def test_the_beam_is_wider_than_one_ray() -> None:
+    # Pings whose centre misses the pipe by less than half the beam width still get pipe rays.
+    theta = np.radians(np.linspace(-10.0, 10.0, 2001))
+    one = hits(scene(0.0), theta, SonarConfig(n_rays=1))[2][:, 0]
+    wide = hits(scene(0.0), theta, SonarConfig(n_rays=5))[2].any(axis=1)
+    extra = np.degrees(np.abs(theta[wide & ~one]))
+    assert extra.size > 0 and (wide | ~one).all()
+    assert extra.max() == pytest.approx(np.degrees(np.abs(theta[one]).max()) + 0.7, abs=0.02)
+
+
+def test_the_seabed_change_is_on_one_side_from_a_distance_along_the_pipe() -> None:
+    change = Material(130.0, 0.03, 0.10, 0.5, 1.0)
+    sc = Scene(np.array([[-5.0, 0.0], [55.0, 0.0]]), 0.2, 0.0, 0.0, 0.0, PIPE, BED, change, "right", 12.5)
+    x = np.array([0.0, 0.0, 10.0, 10.0, 30.0, 30.0])  # 5, 15 and 35 m along the pipe
+    y = np.array([-1.0, 1.0, -1.0, 1.0, -1.0, 1.0])  # port (west), starboard (east)
+    refl, decay, rough = sc.region_params(x, y)
+    np.testing.assert_array_equal(refl, [90.0, 90.0, 90.0, 130.0, 90.0, 130.0])
+    np.testing.assert_array_equal(decay, [0.15, 0.15, 0.15, 0.10, 0.15, 0.10])
+    np.testing.assert_array_equal(rough, [0.35, 0.35, 0.35, 0.5, 0.35, 0.5])
+    left = Scene(sc.pipe_xy, 0.2, 0.0, 0.0, 0.0, PIPE, BED, change, "left", 12.5)
+    np.testing.assert_array_equal(left.region_params(x, y)[0], [90.0, 90.0, 130.0, 90.0, 130.0, 90.0])
+    # The echoes see it (without speckle, noise and texture, the peaks scale as the reflectivity):
+    # from 12.5 m along the pipe (x = 7.5 m), starboard only.
+    quiet: dict[str, Any] = {
+        "speckle_looks": 1e6,
+        "noise_level": 0.0,
+        "seabed_roughness": 0.0,
+        "change_roughness": 0.0,
+    }
+    run = simulate(
+        "survey", 0, duration_s=120.0, n_samples=300, change_start_m=12.5, sway_amplitude_m=0.0, **quiet
+    )
+    x = run.track["x_m"].to_numpy()
+    a = np.abs(run.pings.angle_rad)
+    peak = run.pings.intensities.max(axis=1)
+    side = np.sign(run.pings.angle_rad)
+    for after, ratio in ((x < 7.0, 1.0), (x > 8.0, 130.0 / 90.0)):
+        sel = after & (a > 0.15)
+        starboard, port = (float(np.median(peak[sel & (side == sgn)])) for sgn in (1.0, -1.0))
+        assert starboard / port == pytest.approx(ratio, rel=0.05)
 
 
 def test_echo_peak_is_at_the_first_return() -> None:
@@ -196,6 +259,40 @@ def test_truth_angle_agrees_with_the_geometry() -> None:
     assert abs(float(np.median(run.pings.angle_rad[sharp])) - expected) < math.radians(1.5)
 
 
+@pytest.mark.parametrize(
+    "params",
+    [{"roll_deg": 4.0}, {"skew_deg": 25.0}, {"slope_deg": 8.0}, {"burial": 0.6, "initial_heading_deg": 5.0}],
+)
+def test_truth_angle_is_where_the_beam_meets_the_pipe(params: dict[str, Any]) -> None:
+    # The truth angle (pipe centre, head convention: after roll, in the skewed plane, over a
+    # sloping seabed) lies within the head angles whose beam centre hits the pipe, near their middle.
+    base: dict[str, Any] = {
+        "duration_s": 30.0,
+        "sway_amplitude_m": 0.0,
+        "altitude_amplitude_m": 0.0,
+        "n_samples": 100,
+    }
+    run = simulate("survey", 0, initial_offset_m=0.25, **base, **params)
+    from sonarlab.sim.scenarios import _scene, _sonar  # the run's own world
+
+    sc, sonar = _scene(run.params), _sonar(run.params)
+    tr = run.track
+    x, y, yaw = (tr[c].to_numpy() for c in ("x_m", "y_m", "yaw_rad"))
+    z = sc.seabed_z(x, y) + tr["altitude_m"].to_numpy()
+    fine = SonarConfig(
+        half_angle_rad=sonar.half_angle_rad, n_rays=1, skew_rad=sonar.skew_rad, roll_rad=sonar.roll_rad
+    )
+    starts, stops = scan_bounds(len(tr), sonar)
+    for k in range(1, len(starts) - 1):
+        mid = (starts[k] + stops[k] - 1) // 2
+        theta = np.radians(np.linspace(-20.0, 20.0, 801))
+        one = np.ones_like(theta)
+        on = first_hits(sc, fine, x[mid] * one, y[mid] * one, z[mid] * one, yaw[mid] * one, theta)[2][:, 0]
+        truth = float(run.truth["pipe_angle_rad"].iloc[k])
+        assert theta[on].min() < truth < theta[on].max()
+        assert truth == pytest.approx(0.5 * (theta[on].min() + theta[on].max()), abs=math.radians(1.0))
+
+
 def test_side_and_visibility() -> None:
     run = survey()
     truth = run.truth
@@ -301,7 +398,7 @@ def test_seafloor_change_keeps_tracking_with_a_bounded_offset() -> None:
 # -- output -----------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("name", ["run.mcap", "run.csv", "run.bag"])
+@pytest.mark.parametrize("name", ["run.mcap", "run.csv", "run.bag", "run-ros2"])
 def test_a_written_run_reads_back_with_its_truth(tmp_path: Path, name: str) -> None:
     run = simulate("survey", 2, duration_s=12.0, n_samples=120)
     out = tmp_path / name
@@ -316,6 +413,18 @@ def test_a_written_run_reads_back_with_its_truth(tmp_path: Path, name: str) -> N
     assert [r["side"] for _, r in truth] == run.truth["side"].tolist()
     first = truth[0][1]
     assert first["pipe_angle_rad"] == pytest.approx(run.truth["pipe_angle_rad"].iloc[0])
+
+
+def test_a_run_written_as_parquet_keeps_its_pings_and_truth(tmp_path: Path) -> None:
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("pyarrow")
+    run = simulate("survey", 2, duration_s=12.0, n_samples=120)
+    out = tmp_path / "run.parquet"
+    assert run.write(out) == len(run.pings)
+    table = pd.read_parquet(out)
+    assert len(table) == len(run.pings)
+    truth = read_extra(out, TRUTH_TOPIC)
+    assert [r["side"] for _, r in truth] == run.truth["side"].tolist()
 
 
 # -- parameters -------------------------------------------------------------------------------
@@ -341,12 +450,94 @@ def test_unknown_parameter_lists_the_valid_keys() -> None:
         ("kp", "fast", r"kp must be a number"),
         ("controller_sign", 0, r"controller_sign must be \+1 or -1"),
         ("duration_s", 0.5, r"fewer than two sweeps"),
+        ("duration_s", math.inf, r"duration_s must be finite \(length of the run, s\), got inf"),
+        ("n_samples", math.inf, r"n_samples must be finite"),
+        ("slope_azimuth_deg", -math.inf, r"slope_azimuth_deg must be finite"),
+        ("kp", math.nan, r"kp must be a number, got NaN"),
+        (
+            "pipe_diameter_m",
+            3.0,
+            r"comes down to 1\.6 m above the seabed .* not above the pipe's top \(2\.1 m",
+        ),
+        ("altitude_amplitude_m", 2.5, r"comes down to -0\.5 m above the seabed"),
+        ("max_range_m", 2.0, r"up to 2\.4 m away.* beyond max_range_m=2: the pings would hold no echo"),
+        ("ping_rate_hz", 200.0, r"ping_rate_hz=200 is faster than the echoes return.*9\.33 ms"),
     ],
 )
 def test_bad_parameter_values(key: str, value: object, message: str) -> None:
     params: dict[str, Any] = {key: value}
     with pytest.raises(ConfigError, match=message):
         simulate("survey", **params)
+
+
+def test_infinity_is_allowed_where_it_means_something() -> None:
+    run = simulate("survey", 0, duration_s=10.0, n_samples=100, change_start_m=math.inf)
+    assert run.params["change_start_m"] == math.inf
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "3"])
+def test_a_bad_seed_is_a_config_error(seed: Any) -> None:
+    with pytest.raises(ConfigError, match=r"the seed must be a whole number >= 0, got"):
+        simulate("survey", seed, duration_s=10.0)
+
+
+def test_simulate_accepts_numpy_integer_seeds() -> None:
+    a = simulate("survey", np.int64(3), duration_s=10.0, n_samples=100)  # type: ignore[arg-type]
+    b = simulate("survey", 3, duration_s=10.0, n_samples=100)
+    np.testing.assert_array_equal(a.pings.intensities, b.pings.intensities)
+
+
+def test_a_right_angle_turn_must_be_on_the_pipe() -> None:
+    with pytest.raises(ConfigError, match=r"turn_at_m=-10 is not on the pipe.* x = -5 m"):
+        simulate("survey", pipe_path="right-angle", turn_at_m=-10.0, duration_s=10.0)
+    with pytest.raises(ConfigError, match=r"turn_at_m=40 is not on the pipe.* to x = 25 m"):
+        simulate("survey", pipe_path="right-angle", turn_at_m=40.0, pipe_length_m=30.0, duration_s=10.0)
+
+
+def test_the_control_loop_cannot_outrun_the_pings() -> None:
+    with pytest.raises(ConfigError, match=r"control_rate_hz=40 is faster than ping_rate_hz=20"):
+        simulate("straight", control_rate_hz=40.0, duration_s=10.0)
+
+
+def test_the_default_pipe_outlasts_the_run_and_e_traj_is_nan_past_a_short_pipe() -> None:
+    # 420 s at 0.15 m/s is 63 m of travel: the vehicle must still have the pipe below it.
+    quiet: dict[str, Any] = {
+        "sway_amplitude_m": 0.0,
+        "altitude_amplitude_m": 0.0,
+        "n_samples": 100,
+        "initial_offset_m": 0.2,
+    }
+    run = simulate("survey", 0, duration_s=420.0, **quiet)
+    np.testing.assert_allclose(run.track["e_traj_m"], -0.2, atol=1e-9)
+    assert run.final_error_m == pytest.approx(0.2)
+    assert run.truth["pipe_visible"].all()
+    assert float(run.pipe_xy[-1, 0]) > float(run.track["x_m"].iloc[-1]) + 7.0
+    assert run.params["pipe_length_m"] == float(run.pipe_xy[-1, 0]) + 5.0  # the length used
+    short = simulate("survey", 0, duration_s=200.0, pipe_length_m=20.0, **quiet)
+    x, e = short.track["x_m"].to_numpy(), short.track["e_traj_m"].to_numpy()
+    np.testing.assert_allclose(e[x < 15.0], -0.2, atol=1e-9)
+    assert np.isnan(e[x > 15.0]).all() and math.isnan(short.final_error_m)
+
+
+def test_synthesis_chunks_stay_small_for_any_settings() -> None:
+    huge = SonarConfig(n_rays=64, n_samples=100_000)
+    assert pings_per_chunk(scene(0.0), huge) == 1
+    big = SonarConfig(n_rays=32, n_samples=20_000)
+    k = pings_per_chunk(scene(0.0), big)
+    assert k >= 1 and k * 32 * 20_000 <= 1 << 21
+    curve = Scene(pipe_path("s-curve", length_m=600.0), 0.2, 0.0, 0.0, 0.0, PIPE, BED)
+    assert pings_per_chunk(curve, SonarConfig()) * 5 * 2 * 6000 <= 1 << 21
+    assert pings_per_chunk(scene(0.0), SonarConfig()) == 256  # the default runs are unchanged
+
+
+def test_the_speed_of_sound_is_stored_in_the_log(tmp_path: Path) -> None:
+    run = simulate("survey", 0, duration_s=10.0, n_samples=100, speed_of_sound_mps=1480.0)
+    out = tmp_path / "run.mcap"
+    run.write(out)
+    log = sl.open_log(out)
+    assert log.speed_of_sound == pytest.approx(1480.0)
+    back = sl.PingBatch.concat(list(log.pings()))
+    np.testing.assert_allclose(back.range_step_m, run.pings.range_step_m, rtol=1e-6)
 
 
 def test_closed_loop_needs_a_pipe() -> None:

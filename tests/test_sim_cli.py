@@ -66,3 +66,9 @@ def test_simulate_errors_are_one_line(tmp_path: Path) -> None:
     assert "valid parameters are" in run("simulate", "survey", "-o", out, "--set", "depth=3", ok=False)
     assert "is not KEY=VALUE" in run("simulate", "survey", "-o", out, "--set", "duration_s", ok=False)
     assert "not a number" in run("simulate", "survey", "-o", out, "--set", "duration_s=long", ok=False)
+
+
+def test_simulate_says_when_the_run_ends_past_the_pipe(tmp_path: Path) -> None:
+    out = tmp_path / "short.csv"
+    text = run("simulate", "survey", "-o", str(out), "--set", "pipe_length_m=8", "--set", "n_samples=100")
+    assert "final error  none: the vehicle ended past the end of the pipe" in text

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -63,6 +64,7 @@ class Parameter:
         minimum: Smallest allowed value of a number (inclusive unless ``open_min``).
         maximum: Largest allowed value of a number (inclusive).
         open_min: Whether ``minimum`` itself is excluded.
+        allow_inf: Whether an infinite number is allowed (``change_start_m = inf``: no change).
     """
 
     name: str
@@ -72,6 +74,7 @@ class Parameter:
     minimum: float | None = None
     maximum: float | None = None
     open_min: bool = False
+    allow_inf: bool = False
 
     def check(self, value: object) -> float | int | bool | str:
         """``value`` converted to the parameter's type and checked.
@@ -92,14 +95,16 @@ class Parameter:
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ConfigError(f"parameter {self.name} must be a number ({self.help}), got {value!r}")
+        if math.isnan(value):
+            raise ConfigError(f"parameter {self.name} must be a number, got NaN")
+        if math.isinf(value) and not self.allow_inf:
+            raise ConfigError(f"parameter {self.name} must be finite ({self.help}), got {value!r}")
         if kind is int:
             if float(value) != int(value):
                 raise ConfigError(f"parameter {self.name} must be a whole number, got {value!r}")
             number: float | int = int(value)
         else:
             number = float(value)
-        if math.isnan(number):
-            raise ConfigError(f"parameter {self.name} must be a number, got NaN")
         low, high = self.minimum, self.maximum
         too_low = low is not None and (number <= low if self.open_min else number < low)
         too_high = high is not None and number > high
@@ -132,12 +137,25 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("step_deg", 1.0, "head step between pings, degrees", minimum=0.0, maximum=20.0, open_min=True),
         _p("beam_width_deg", 1.4, "beam width (-3 dB), degrees", minimum=0.0, maximum=20.0),
         _p("n_rays", 5, "rays integrated across the beam width", minimum=1, maximum=64),
-        _p("max_range_m", 7.0, "range of the last sample, m", minimum=0.0, open_min=True),
+        _p(
+            "max_range_m",
+            7.0,
+            "range the samples cover (n_samples range steps from 0), m",
+            minimum=0.0,
+            open_min=True,
+        ),
         _p("n_samples", 500, "samples per ping", minimum=8, maximum=100_000),
         _p("skew_deg", 0.0, "scan plane rotation about the vertical, degrees", minimum=-45.0, maximum=45.0),
         _p("roll_deg", 0.0, "roll offset of the head, degrees (+ starboard)", minimum=-45.0, maximum=45.0),
         _p("speckle_looks", 4.0, "gamma speckle shape (larger: smoother)", minimum=0.0, open_min=True),
         _p("noise_level", 2.0, "additive Rayleigh noise scale, intensity units", minimum=0.0),
+        _p(
+            "speed_of_sound_mps",
+            1500.0,
+            "speed of sound, m/s (stored in the log; a ping waits for its echo from max_range_m)",
+            minimum=1300.0,
+            maximum=1700.0,
+        ),
         # vehicle
         _p("altitude_m", 2.0, "sonar height above the seabed, m", minimum=0.0, open_min=True),
         _p("surge_mps", 0.15, "forward speed, m/s", minimum=0.0, open_min=True),
@@ -180,12 +198,22 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("pipe_path", "straight", "pipe axis path", choices=PATHS),
         _p("pipe_diameter_m", 0.2, "pipe diameter, m", minimum=0.0, open_min=True),
         _p("burial", 0.0, "fraction of the pipe diameter below the seabed", minimum=0.0, maximum=0.95),
-        _p("pipe_length_m", 60.0, "pipe length from its start 5 m behind the vehicle, m", minimum=1.0),
+        _p(
+            "pipe_length_m",
+            0.0,
+            "pipe length from its start 5 m behind the vehicle, m (0: long enough for the run)",
+            minimum=0.0,
+        ),
         _p("turn_at_m", 15.0, "right-angle: x of the turn, m"),
         _p("turn_radius_m", 5.0, "right-angle: radius of the turn's arc (0: sharp corner), m", minimum=0.0),
         _p("turn_direction", 1, "right-angle: +1 turn to starboard, -1 to port", minimum=-1, maximum=1),
         _p("curve_amplitude_m", 1.0, "s-curve amplitude, m", minimum=0.0),
-        _p("curve_wavelength_m", 30.0, "s-curve wavelength, m", minimum=0.0, open_min=True),
+        _p(
+            "curve_wavelength_m",
+            30.0,
+            "s-curve wavelength, m (the path has a vertex every 0.1 m)",
+            minimum=1.0,
+        ),
         _p("pipe_reflectivity", 190.0, "pipe echo amplitude, intensity units", minimum=0.0),
         _p("pipe_rise_m", 0.006, "pipe echo leading edge, m", minimum=0.0, open_min=True),
         _p("pipe_decay_m", 0.015, "pipe echo trailing decay length, m", minimum=0.0, open_min=True),
@@ -196,7 +224,12 @@ PARAMETERS: Final[dict[str, Parameter]] = dict(
         _p("seabed_rise_m", 0.03, "seabed echo leading edge, m", minimum=0.0, open_min=True),
         _p("seabed_decay_m", 0.15, "seabed echo trailing decay length, m", minimum=0.0, open_min=True),
         _p("seabed_roughness", 0.35, "seabed texture: std of the log amplitude", minimum=0.0),
-        _p("change_start_m", math.inf, "distance along the pipe where the seabed change begins, m"),
+        _p(
+            "change_start_m",
+            math.inf,
+            "distance along the pipe where the seabed change begins, m (inf: no change)",
+            allow_inf=True,
+        ),
         _p(
             "change_side",
             "right",
@@ -376,7 +409,7 @@ class SimRun:
 
     @property
     def final_error_m(self) -> float:
-        """``|e_traj_m|`` at the last ping, m (NaN without a pipe)."""
+        """``|e_traj_m|`` at the last ping, m (NaN without a pipe, or past either end of it)."""
         if not len(self.track):
             return math.nan
         return abs(float(self.track["e_traj_m"].iloc[-1]))
@@ -407,8 +440,10 @@ class SimRun:
             format: ``csv``, ``parquet``, ``mcap``, ``rosbag1`` or ``rosbag2`` to override it.
 
         Returns:
-            The number of pings written. Read back with :func:`sonarlab.open_log`, the truth
-            with ``sonarlab.io.read_extra(path, "/sonarlab/truth")``.
+            The number of pings written. Read back with :func:`sonarlab.open_log` (every format
+            but Parquet, a table for pandas/pyarrow that no reader opens), the truth with
+            ``sonarlab.io.read_extra(path, "/sonarlab/truth")`` (all formats). MCAP and bags
+            store ``speed_of_sound_mps``.
 
         Raises:
             ConfigError: the suffix names no format.
@@ -421,6 +456,7 @@ class SimRun:
             format=format,
             max_samples=self.pings.max_samples,
             time_source="synthesized",
+            speed_of_sound=float(self.params.get("speed_of_sound_mps", 1500.0)),
             metadata=self.metadata(),
             extra=self.extra(),
         )
@@ -449,6 +485,7 @@ def _scene(p: Mapping[str, Any]) -> Scene:
         turn_radius_m=p["turn_radius_m"],
         curve_amplitude_m=p["curve_amplitude_m"],
         curve_wavelength_m=p["curve_wavelength_m"],
+        start_x_m=PIPE_START_X_M,
     )
     grad = math.tan(math.radians(p["slope_deg"]))
     az = math.radians(p["slope_azimuth_deg"])
@@ -472,6 +509,75 @@ def _scene(p: Mapping[str, Any]) -> Scene:
         change_side=p["change_side"],
         change_start_m=p["change_start_m"],
     )
+
+
+PIPE_START_X_M: Final = -5.0
+"""x (m) of the pipe's first vertex: 5 m behind the vehicle's start at x = 0."""
+
+
+def _pipe_length(p: Mapping[str, Any]) -> float:
+    """``pipe_length_m``, or for 0 a pipe reaching past where the vehicle can go in the run.
+
+    The vehicle travels ``surge_mps * duration_s`` at most; the pipe runs on beyond that by the
+    sonar's range and 5 m more, so that it is in view to the end (a right-angle path at least
+    10 m past its turn).
+    """
+    length = float(p["pipe_length_m"])
+    if length > 0:
+        return length
+    need = -PIPE_START_X_M + p["surge_mps"] * p["duration_s"] + p["max_range_m"] + 5.0
+    if p["pipe_path"] == "right-angle":
+        need = max(need + p["turn_radius_m"], p["turn_at_m"] - PIPE_START_X_M + p["turn_radius_m"] + 10.0)
+    return float(math.ceil(need))
+
+
+def _check_setup(p: Mapping[str, Any]) -> None:
+    """Reject parameter combinations that give no sensible run, saying which to change.
+
+    Raises:
+        ConfigError: the sonar at or below the pipe's top or the seabed, the seabed out of range,
+            a right-angle turn off the pipe, or rates the model cannot follow.
+    """
+    low = p["altitude_m"] - p["altitude_amplitude_m"]
+    high = p["altitude_m"] + p["altitude_amplitude_m"]
+    has_pipe = p["pipe_path"] != "none"
+    top = p["pipe_diameter_m"] * (1.0 - p["burial"]) if has_pipe else 0.0
+    if low <= top:
+        what = f"the pipe's top ({top:g} m above the seabed)" if has_pipe else "the seabed"
+        raise ConfigError(
+            f"the sonar comes down to {low:g} m above the seabed (altitude_m - altitude_amplitude_m), "
+            f"not above {what}",
+            hint="raise altitude_m, or lower altitude_amplitude_m"
+            + (" or pipe_diameter_m, or raise burial" if has_pipe else ""),
+        )
+    if high >= p["max_range_m"]:
+        raise ConfigError(
+            f"the seabed below the sonar (up to {high:g} m away: altitude_m + altitude_amplitude_m) "
+            f"is beyond max_range_m={p['max_range_m']:g}: the pings would hold no echo",
+            hint=f"use max_range_m > {high:g}, or a lower altitude_m",
+        )
+    if p["pipe_path"] == "right-angle":
+        end = PIPE_START_X_M + p["pipe_length_m"]
+        if not PIPE_START_X_M < p["turn_at_m"] < end:
+            raise ConfigError(
+                f"turn_at_m={p['turn_at_m']:g} is not on the pipe, which runs north from "
+                f"x = {PIPE_START_X_M:g} m to x = {end:g} m before its turn",
+                hint=f"use {PIPE_START_X_M:g} < turn_at_m < {end:g}, or a longer pipe_length_m",
+            )
+    echo_hz = p["speed_of_sound_mps"] / (2.0 * p["max_range_m"])
+    if p["ping_rate_hz"] > echo_hz:
+        raise ConfigError(
+            f"ping_rate_hz={p['ping_rate_hz']:g} is faster than the echoes return: a ping waits "
+            f"2 * max_range_m / speed_of_sound_mps = {1e3 / echo_hz:.2f} ms for its last sample",
+            hint=f"use ping_rate_hz <= {math.floor(echo_hz * 100) / 100:g} or a shorter max_range_m",
+        )
+    if p["closed_loop"] and p["control_rate_hz"] > p["ping_rate_hz"]:
+        raise ConfigError(
+            f"control_rate_hz={p['control_rate_hz']:g} is faster than ping_rate_hz="
+            f"{p['ping_rate_hz']:g}: the vehicle is integrated ping by ping, so its yaw-rate loop "
+            "can run at most once per ping",
+            hint="use control_rate_hz <= ping_rate_hz",
+        )
 
 
 def _sonar(p: Mapping[str, Any]) -> SonarConfig:
@@ -543,6 +649,9 @@ def simulate(scenario: str, seed: int = 0, *, progress: bool = False, **params: 
             value of the wrong type or out of range.
     """
     chosen = _scenario(scenario)
+    given: object = seed  # callers outside mypy pass anything
+    if isinstance(given, bool) or not isinstance(given, numbers.Integral) or int(given) < 0:
+        raise ConfigError(f"the seed must be a whole number >= 0, got {seed!r}")
     merged = chosen.parameters()
     for key, value in params.items():
         merged[key] = _param(key).check(value)
@@ -552,6 +661,8 @@ def simulate(scenario: str, seed: int = 0, *, progress: bool = False, **params: 
             raise ConfigError(f"parameter {key} must be +1 or -1, got 0")
     if p["closed_loop"] and p["pipe_path"] == "none":
         raise ConfigError("a closed-loop run needs a pipe", hint="set pipe_path or closed_loop=false")
+    p["pipe_length_m"] = _pipe_length(p)
+    _check_setup(p)
     scene = _scene(p)
     sonar = _sonar(p)
     if sonar.steps_per_sweep < 4:
@@ -715,7 +826,8 @@ def _track(
     import pandas as pd  # noqa: PLC0415
 
     if scene.has_pipe:
-        _, lateral = project_on_polyline(scene.pipe_xy, x, y)
+        s, lateral = project_on_polyline(scene.pipe_xy, x, y)
+        lateral = np.where(_past_the_ends(scene.pipe_xy, x, y, s), np.nan, lateral)
     else:
         lateral = np.full(x.shape, np.nan)
     data: dict[str, Any] = {
@@ -730,6 +842,19 @@ def _track(
     if kappa is not None:
         data["kappa_ref"] = kappa
     return pd.DataFrame(data)
+
+
+def _past_the_ends(xy: FloatArray, x: FloatArray, y: FloatArray, s: FloatArray) -> npt.NDArray[np.bool_]:
+    """Points whose nearest pipe point is an end of the pipe and which lie beyond it.
+
+    There the vehicle has no pipe beside it, and the distance to the end vertex is no
+    tracking error (its sign would be arbitrary).
+    """
+    seg = np.diff(xy, axis=0)
+    total = float(np.linalg.norm(seg, axis=1).sum())
+    before = (s <= 0.0) & ((x - xy[0, 0]) * seg[0, 0] + (y - xy[0, 1]) * seg[0, 1] < 0.0)
+    after = (s >= total - 1e-9) & ((x - xy[-1, 0]) * seg[-1, 0] + (y - xy[-1, 1]) * seg[-1, 1] > 0.0)
+    return np.asarray(before | after, dtype=np.bool_)
 
 
 def _truth(

@@ -33,6 +33,7 @@ FloatArray = npt.NDArray[np.float64]
 PathName = Literal["straight", "right-angle", "s-curve", "none"]
 PATHS: tuple[PathName, ...] = ("straight", "right-angle", "s-curve", "none")
 Side = Literal["left", "right"]
+_PROJECT_BUDGET = 1 << 20  # points x segments per block of project_on_polyline
 
 
 @dataclass(frozen=True, slots=True)
@@ -224,6 +225,14 @@ def project_on_polyline(xy: FloatArray, x: FloatArray, y: FloatArray) -> tuple[F
         the polyline looking along it (east of a pipe running north).
     """
     a, _, seg, cum = _segments(xy)
+    # In blocks of points, so that the [points, segments] temporaries stay small (a 10-minute
+    # track against a 600-segment s-curve would otherwise need several 60 MB arrays).
+    block = max(1, _PROJECT_BUDGET // max(1, seg.shape[0]))
+    if x.shape[0] > block:
+        parts = [
+            project_on_polyline(xy, x[i : i + block], y[i : i + block]) for i in range(0, x.shape[0], block)
+        ]
+        return np.concatenate([q[0] for q in parts]), np.concatenate([q[1] for q in parts])
     seg_len2 = np.maximum((seg**2).sum(axis=1), 1e-300)
     qx = x[:, None] - a[None, :, 0]
     qy = y[:, None] - a[None, :, 1]

@@ -31,11 +31,12 @@ import numpy.typing as npt
 
 from sonarlab.sim.scene import Scene
 
-__all__ = ["SonarConfig", "first_hits", "scan_bounds", "sweep_angles", "synthesize"]
+__all__ = ["SonarConfig", "first_hits", "pings_per_chunk", "scan_bounds", "sweep_angles", "synthesize"]
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 _CHUNK_PINGS = 256
+_CHUNK_ELEMENTS = 1 << 21  # pings x rays x (samples or segments) synthesized at once
 _MIN_EXP = -40.0
 
 
@@ -49,7 +50,8 @@ class SonarConfig:
         ping_rate_hz: Pings per second.
         beam_width_rad: Full -3 dB beam width, in radians.
         n_rays: Rays integrated across the beam width (>= 1).
-        max_range_m: Range of the last sample, in metres.
+        max_range_m: Range the samples cover, in metres: sample ``i`` is at
+            ``i * max_range_m / n_samples``.
         n_samples: Samples per ping; the range step is ``max_range_m / n_samples``.
         skew_rad: Rotation of the scan plane about the vertical, in radians (Fig. 5a).
         roll_rad: Roll offset of the head, in radians (positive: the sonar axis points to
@@ -151,10 +153,23 @@ def synthesize(
     """
     n = x.shape[0]
     out = np.empty((n, sonar.n_samples), np.float32)
-    for lo in range(0, n, _CHUNK_PINGS):
-        hi = min(n, lo + _CHUNK_PINGS)
+    step = pings_per_chunk(scene, sonar)
+    for lo in range(0, n, step):
+        hi = min(n, lo + step)
         out[lo:hi] = _chunk(scene, sonar, x[lo:hi], y[lo:hi], z[lo:hi], yaw[lo:hi], angle[lo:hi], rng)
     return out
+
+
+def pings_per_chunk(scene: Scene, sonar: SonarConfig) -> int:
+    """How many pings :func:`synthesize` computes at once.
+
+    Its temporaries are ``[pings, rays, samples]`` (echo shapes) and ``[pings, rays, segments]``
+    (pipe hits), so the chunk shrinks as rays, samples or pipe segments grow, keeping memory
+    bounded (tens of MB) whatever the settings: at most 256 pings, at least one.
+    """
+    segments = max(0, int(scene.pipe_xy.shape[0]) - 1)
+    per_ping = sonar.n_rays * max(sonar.n_samples, 2 * segments)
+    return int(max(1, min(_CHUNK_PINGS, _CHUNK_ELEMENTS // per_ping)))
 
 
 def first_hits(
