@@ -343,7 +343,8 @@ def evaluate(
     Raises:
         ConfigError: a column is missing, ``label_set`` is None while the labels hold several
             sets (the message lists them) or names a set they do not hold, the labels belong to
-            another log, or ``dead_band_rad`` or the bins are invalid.
+            another log, the labels are of several logs and the results do not say which they
+            replay, or ``dead_band_rad`` or the bins are invalid.
     """
     import pandas as pd  # noqa: PLC0415 - pandas is loaded only for tables
 
@@ -365,6 +366,16 @@ def evaluate(
                 hint="pass LabelStore.labels() of the log you replayed",
             )
         lab = lab[mine]
+    elif log_sha256 is None and "log_sha256" in lab.columns:
+        logs = sorted({str(s) for s in lab["log_sha256"].dropna().unique()})
+        if len(logs) > 1:
+            # Times alone cannot tell the logs apart: simulated runs, for one, share their clock.
+            raise ConfigError(
+                f"the labels are of {len(logs)} logs ({', '.join(s[:12] + '...' for s in logs)}) and the "
+                "results do not say which log they replay",
+                hint="pass LabelStore.labels(log_sha256) of the replayed log, or set "
+                "results.attrs['log_sha256'] (sonarlab.replay sets it)",
+            )
     lab, chosen_set = _choose_label_set(lab, label_set)
     lab = lab.reset_index(drop=True)
 

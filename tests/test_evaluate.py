@@ -236,6 +236,19 @@ def test_labels_of_another_log_are_refused() -> None:
         evaluate(results([0.4]), labels([(at(0), "pipe_angle", 5.0, None)], sha="cd" * 32))
     # results without a known log take the labels as given
     assert evaluate(results([0.4], sha=None), labels([(at(0), "pipe_angle", 5.0, None)])).n_correct == 1
+    # ... unless they are of several logs, which times alone cannot tell apart
+    two_logs = pd.concat(
+        [
+            labels([(at(0), "pipe_angle", 5.0, None)]),
+            labels([(at(0), "pipe_angle", -5.0, None)], sha="cd" * 32),
+        ],
+        ignore_index=True,
+    )
+    with pytest.raises(
+        ConfigError, match=r"the labels are of 2 logs \(abababababab\.\.\., cdcdcdcdcdcd\.\.\.\)"
+    ):
+        evaluate(results([0.4], sha=None), two_logs)
+    assert evaluate(results([0.4]), two_logs).n_correct == 1  # a known log picks its own
 
 
 @pytest.mark.parametrize(
