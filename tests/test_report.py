@@ -288,3 +288,25 @@ def test_a_worker_that_dies_fails_its_log_only() -> None:
     assert page.error is not None
     assert "BrokenProcessPool" in page.error
     assert "terminated abruptly" in page.error
+
+
+def test_the_page_gives_the_unit_of_the_models_divergence(campaign: Campaign, tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    model = sl.BottomModel.load(campaign.model)
+    assert model.options.divergence == "kl"
+    hellinger = tmp_path / "hellinger.json"
+    replace(model, options=replace(model.options, divergence="hellinger")).save(hellinger)
+    pages = {}
+    for name, path in (("kl", campaign.model), ("hellinger", hellinger)):
+        index = build(
+            campaign.surveys[:1],
+            labels_path=campaign.labels,
+            bottom_path=path,
+            out_dir=tmp_path / name,
+            half_angle_rad=HALF,
+            max_miss_images=0,
+        )
+        pages[name] = (index.parent / "survey-a.csv.html").read_text(encoding="utf-8")
+    assert "median |ε|, min, max (nats)" in pages["kl"]
+    assert "median |ε|, min, max (dimensionless)" in pages["hellinger"]

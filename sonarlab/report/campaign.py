@@ -235,6 +235,7 @@ def _analyse(task: LogTask) -> LogPage:
     from sonarlab.io import open_log  # noqa: PLC0415
     from sonarlab.labels import LabelStore  # noqa: PLC0415
     from sonarlab.plot import eps_angle, scan, series  # noqa: PLC0415
+    from sonarlab.plot.evaluation import EPS_UNITS, eps_label_for  # noqa: PLC0415
     from sonarlab.replay import replay  # noqa: PLC0415
     from sonarlab.scans import assemble_scans  # noqa: PLC0415
 
@@ -254,12 +255,14 @@ def _analyse(task: LogTask) -> LogPage:
         figures.append({"src": rel, "caption": caption})
         return rel
 
+    eps_label = eps_label_for(model.options.divergence)
     add(
         "eps-angle.png",
-        eps_angle(ev),
+        eps_angle(ev, eps_label=eps_label),
         "eps against the labelled pipe angle; wrong signs as + (paper Fig. 16)",
     )
-    add("series.png", series(results, labels, label_set=ev.label_set, dead_band_rad=task.dead_band_rad),
+    add("series.png", series(results, labels, eps_label=eps_label, label_set=ev.label_set,
+                             dead_band_rad=task.dead_band_rad),
         "eps over time, with the labels below")  # fmt: skip
     misses = _miss_images(task, ev, assemble_scans(log.pings(), task.half_angle_rad), scan, files)
     summary = {
@@ -317,6 +320,7 @@ def _analyse(task: LogTask) -> LogPage:
             misses=misses,
             n_misses=len(ev.misses),
             provenance=provenance,
+            eps_unit=EPS_UNITS.get(model.options.divergence, "unit of the divergence"),
             generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
         )
     )
