@@ -88,12 +88,20 @@ def simulate(
       sonarlab simulate survey -o survey.mcap --seed 1 --truth-csv survey-truth.csv
       sonarlab simulate straight -o straight.mcap --set duration_s=120 --figures figs
     """
+    from sonarlab.io.writers import output_format  # noqa: PLC0415
     from sonarlab.sim import parse_params  # noqa: PLC0415
     from sonarlab.sim import simulate as run_simulation  # noqa: PLC0415
 
     params = parse_params(scenario, _key_values(settings))
+    # Before the run, not after minutes of simulation: the output must be writable.
+    kind = output_format(output, cast("WriteFormat | None", fmt))
+    if kind in ("rosbag1", "rosbag2") and output.exists():
+        raise click.ClickException(
+            f"{output}: exists already, and sonarlab does not overwrite bags; "
+            "remove it or choose another name"
+        )
     run = run_simulation(scenario, seed, progress=not ctx.obj["quiet"], **params)
-    n = run.write(output, cast("WriteFormat | None", fmt))
+    n = run.write(output, kind)
     truth = run.truth
     visible = int(truth["pipe_visible"].sum())
     click.echo(f"wrote {n:,} pings to {output}")

@@ -72,3 +72,17 @@ def test_simulate_says_when_the_run_ends_past_the_pipe(tmp_path: Path) -> None:
     out = tmp_path / "short.csv"
     text = run("simulate", "survey", "-o", str(out), "--set", "pipe_length_m=8", "--set", "n_samples=100")
     assert "final error  none: the vehicle ended past the end of the pipe" in text
+
+
+def test_simulate_checks_the_output_before_running(tmp_path: Path) -> None:
+    bag = tmp_path / "run.bag"
+    short = ["--set", "duration_s=10", "--set", "n_samples=50"]
+    run("simulate", "survey", "-o", str(bag), *short)
+    again = run("simulate", "survey", "-o", str(bag), *short, ok=False)
+    assert "exists already, and sonarlab does not overwrite bags" in again
+    folder = tmp_path / "ros2"
+    folder.mkdir()
+    assert "does not overwrite bags" in run("simulate", "survey", "-o", str(folder), *short, ok=False)
+    odd = run("simulate", "survey", "-o", str(tmp_path / "run.db3"), *short, ok=False)
+    assert "cannot tell the output format from the suffix '.db3'" in odd
+    assert not (tmp_path / "run.db3").exists()
