@@ -134,6 +134,7 @@ def test_window_driven_by_synthetic_events(tmp_path: Path, scans: list[Scan], sh
         window = AnnotatorWindow(ann, figure=fig)
         fig.canvas.draw()
         assert "unlabelled" in window.main_ax.get_title()
+        assert fig.axes[1].get_ylabel() == "intensity (raw device units)"  # the colour bar, with its unit
         click(fig, window.main_ax, 1.0, 3.0)  # about +18.4 deg: starboard
         assert ann.position == 1
         fig.canvas.draw()

@@ -204,6 +204,10 @@ def test_scan_fan_with_eps_and_pipe_centre(model_and_scans: tuple[BottomModel, l
     assert fig.axes[1].get_ylabel() == "intensity (raw device units)"  # the colour bar
     wrong = slp.scan(s, result=result, label=-angle).axes[0].get_title()
     assert "wrong sign" in wrong
+    # an angle as a numpy scalar (e.g. taken from a frame) is an angle too
+    as_numpy = slp.scan(s, result=result, label=np.float32(-angle)).axes[0]
+    assert "wrong sign" in as_numpy.get_title()
+    assert "pipe centre" in [ln.get_label() for ln in as_numpy.get_lines()]
     row = pd.Series({"eps": float("nan")})
     assert "ε undefined" in slp.scan(s, result=row).axes[0].get_title()
 

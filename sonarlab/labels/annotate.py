@@ -311,7 +311,7 @@ class AnnotatorWindow:
         label = ann.label()
         angle = label["pipe_angle_rad"] if label is not None and label["kind"] == "pipe_angle" else None
         mesh = draw_fan(self.main_ax, ann.scan, pipe_angle_rad=angle)
-        fig.colorbar(mesh, ax=self.main_ax, label="intensity")
+        fig.colorbar(mesh, ax=self.main_ax, label="intensity (raw device units)")
         self.main_ax.set_title(
             f"scan {ann.scan.index} ({ann.position + 1} of {len(ann.scans)}): {describe_label(label)}",
             fontsize=10,
