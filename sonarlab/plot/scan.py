@@ -82,7 +82,7 @@ def scan(
 
     from sonarlab.plot.fan import draw_fan  # noqa: PLC0415
 
-    if isinstance(label, numbers.Real) and not isinstance(label, bool):  # numpy scalars too
+    if isinstance(label, numbers.Real) and type(label) is not bool:  # numpy scalars too
         angle, side, kind = float(label), None, "pipe_angle"
     else:
         angle = _float(_field(label, "pipe_angle_rad"))
