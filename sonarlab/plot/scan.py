@@ -8,7 +8,6 @@ and ``v-`` beside the bottom distribution ``p1`` that eq. 6 compares them with.
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any
 
@@ -82,7 +81,7 @@ def scan(
 
     from sonarlab.plot.fan import draw_fan  # noqa: PLC0415
 
-    if isinstance(label, numbers.Real) and type(label) is not bool:  # numpy scalars too
+    if isinstance(label, (int, float, np.integer, np.floating)):  # numpy scalars too
         angle, side, kind = float(label), None, "pipe_angle"
     else:
         angle = _float(_field(label, "pipe_angle_rad"))
