@@ -23,7 +23,7 @@ from sonarlab.sim.sonar import (
     sweep_angles,
     synthesize,
 )
-from sonarlab.sim.vehicle import PDController
+from sonarlab.sim.vehicle import PDController, VehicleConfig, YawRateVehicle
 
 H = 2.0
 PIPE = Material(190.0, 0.006, 0.015, 0.1, 2.0)
@@ -136,6 +136,26 @@ def test_the_seabed_change_is_on_one_side_from_a_distance_along_the_pipe() -> No
         assert starboard / port == pytest.approx(ratio, rel=0.05)
 
 
+def test_the_seabed_behind_the_pipe_is_in_its_shadow() -> None:
+    clean = SonarConfig(n_rays=5, noise_level=0.0, speckle_looks=1e6, n_samples=700)
+    theta = np.radians(np.array([0.0, 15.0]))  # on the pipe below; beside it
+    z = np.zeros(2)
+    inten = synthesize(scene(0.0), clean, z, z, np.full(2, H), z, theta, np.random.default_rng(0))
+    bed_sample = np.round(H / np.cos(theta) / clean.range_step_m).astype(int)
+    assert inten[0, bed_sample[0]] == 0.0  # under the pipe: no seabed echo at the seabed's range
+    assert inten[1, bed_sample[1]] > 30.0  # beside it the seabed echoes
+    assert int(inten[0].argmax()) == pytest.approx((H - 0.2) / clean.range_step_m, abs=1.5)
+
+
+def test_the_seabed_echo_weakens_with_incidence() -> None:
+    clean = SonarConfig(n_rays=1, noise_level=0.0, speckle_looks=1e6, n_samples=700)
+    bed = Scene(np.zeros((0, 2)), 0.2, 0.0, 0.0, 0.0, PIPE, Material(90.0, 0.03, 0.15, 0.0, 1.0))
+    theta = np.radians(np.array([0.0, 20.0, 40.0]))
+    z = np.zeros(3)
+    peak = synthesize(bed, clean, z, z, np.full(3, H), z, theta, np.random.default_rng(0)).max(axis=1)
+    assert peak[0] > peak[1] > peak[2] > 0
+
+
 def test_echo_peak_is_at_the_first_return() -> None:
     sonar = SonarConfig(n_rays=1, noise_level=0.0, speckle_looks=1e6, n_samples=700)
     theta = np.radians(np.array([-30.0, 0.0, 25.0]))
@@ -196,6 +216,31 @@ def test_pd_controller_law_and_sign() -> None:
     assert c.update(0.25) == pytest.approx(0.64 * 0.25 + 4 * (0.25 - 0.5))
     assert c.update(math.nan) == pytest.approx(0.64 * 0.25 + 4 * (0.25 - 0.5))  # held
     assert PDController(0.64, 4.0, sign=-1).update(0.5) == pytest.approx(-0.32)
+
+
+def test_positive_curvature_turns_to_starboard_through_first_order_thrusters() -> None:
+    # eps > 0 (pipe to starboard) -> kappa > 0 -> yaw rate > 0 -> heading from north towards east.
+    cfg = VehicleConfig(yaw_rate_gain=0.0, thruster_tau_s=0.2)
+    veh = YawRateVehicle(cfg, x=0.0, y=0.0, yaw=0.0)
+    x, y, yaw, rate = veh.advance(40, 0.05, 0.5)
+    t = np.arange(40) * 0.05
+    np.testing.assert_allclose(rate, 0.15 * 0.5 * (1.0 - np.exp(-t / 0.2)), rtol=1e-12, atol=1e-15)
+    assert (np.diff(yaw) > 0).all() and (np.diff(y[1:]) > 0).all() and y[-1] > 0
+    np.testing.assert_allclose(np.hypot(np.diff(x), np.diff(y)), 0.15 * 0.05, rtol=1e-12)  # surge
+    # Saturation at the maximal yaw rate.
+    fast = YawRateVehicle(cfg, x=0.0, y=0.0, yaw=0.0)
+    assert fast.advance(200, 0.05, 100.0)[3][-1] == pytest.approx(cfg.max_yaw_rate_rps, rel=1e-6)
+
+
+def test_the_yaw_rate_loop_runs_at_the_control_rate() -> None:
+    # Pings at 20 Hz, control at 10 Hz: the thruster command changes on every other ping only.
+    veh = YawRateVehicle(VehicleConfig(control_rate_hz=10.0), x=0.0, y=0.0, yaw=0.0)
+    commands = []
+    for _ in range(20):
+        veh.advance(1, 0.05, 0.4)
+        commands.append(veh.command)
+    changed = np.flatnonzero(np.diff(commands) != 0) + 1
+    assert changed.tolist() == list(range(2, 20, 2))
 
 
 # -- runs and truth ---------------------------------------------------------------------------
@@ -329,6 +374,15 @@ def test_runs_are_deterministic_per_seed() -> None:
     c = simulate("survey", 6, duration_s=10.0, n_samples=100)
     np.testing.assert_array_equal(a.pings.intensities, b.pings.intensities)
     assert not np.array_equal(a.pings.intensities, c.pings.intensities)
+
+
+def test_closed_loop_runs_are_deterministic_per_seed() -> None:
+    short: dict[str, Any] = {"duration_s": 20.0, "fit_duration_s": 20.0, "n_samples": 150}
+    a, b = simulate("straight", 7, **short), simulate("straight", 7, **short)
+    np.testing.assert_array_equal(a.pings.intensities, b.pings.intensities)
+    np.testing.assert_array_equal(a.track["y_m"], b.track["y_m"])
+    assert a.results is not None and b.results is not None
+    np.testing.assert_array_equal(a.results["eps"], b.results["eps"])
 
 
 def test_survey_sign_agreement_with_a_bottom_only_model() -> None:

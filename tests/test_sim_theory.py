@@ -105,3 +105,14 @@ def test_figures_draw_one_curve_per_r(make: object) -> None:
     curves = [line for line in ax.get_lines() if len(line.get_xdata()) > 2]
     assert len(curves) == 3
     assert "(m)" in ax.get_xlabel()
+
+
+def test_the_eps_figure_can_be_drawn_against_the_weight() -> None:
+    fig = theory.figure_eps(rs=(0.2, 0.4), against="weight")
+    ax = fig.axes[0]
+    assert "w+" in ax.get_xlabel()
+    curves = [line for line in ax.get_lines() if np.asarray(line.get_xdata()).size > 2]
+    xs = np.concatenate([np.asarray(line.get_xdata()) for line in curves])
+    assert xs.min() > 0.0 and xs.max() < 0.8  # weights of r = 0.2 and 0.4: (0, 0.4) and (0, 0.8)
+    with pytest.raises(ConfigError, match="against must be 'offset' or 'weight', got 'd'"):
+        theory.figure_eps(against="d")  # type: ignore[arg-type]

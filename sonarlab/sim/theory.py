@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -182,7 +182,7 @@ def eps_derivatives_of_offset(
 
 def _curves(
     rs: Sequence[float], p1: FloatArray, p2: FloatArray, h_m: float, theta_rad: float, n: int
-) -> list[tuple[float, FloatArray, FloatArray, FloatArray, FloatArray]]:
+) -> list[tuple[float, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]]:
     out = []
     for r in rs:
         lo, hi = w_interval(r)
@@ -190,7 +190,7 @@ def _curves(
         d = offset_of_w(w, r, h_m, theta_rad)
         e = eps_of_w(w, r, p1, p2)
         d1, d2 = eps_derivatives_of_offset(d, r, p1, p2, h_m, theta_rad)
-        out.append((r, d, e, d1, d2))
+        out.append((r, w, d, e, d1, d2))
     return out
 
 
@@ -203,6 +203,7 @@ def _figure(
     n_symbols: int,
     h_m: float,
     theta_rad: float,
+    against: Literal["offset", "weight"] = "offset",
 ) -> Figure:
     from matplotlib.figure import Figure  # noqa: PLC0415 - matplotlib is loaded only for figures
 
@@ -212,10 +213,12 @@ def _figure(
     fig = Figure(figsize=(6.4, 4.2), layout="constrained")
     ax = fig.add_subplot()
     labels = ("error signal eps (nats)", "d eps / d d (nats/m)", "d2 eps / d d2 (nats/m^2)")
-    for r, d, e, d1, d2 in _curves(rs, a, b, h_m, theta_rad, 201):
-        ax.plot(d, (e, d1, d2)[which], label=f"r = {r:g}")
+    for r, w, d, e, d1, d2 in _curves(rs, a, b, h_m, theta_rad, 201):
+        ax.plot(d if against == "offset" else w, (e, d1, d2)[which], label=f"r = {r:g}")
     ax.axhline(0.0, color="0.5", linewidth=0.8)
-    ax.set_xlabel("lateral offset d (m)")
+    ax.set_xlabel(
+        "lateral offset d (m)" if against == "offset" else "mixture weight w+ (seabed, positive half)"
+    )
     ax.set_ylabel(labels[which])
     ax.set_title(f"h = {h_m:g} m, Theta = {math.degrees(theta_rad):.1f} deg, L = {len(a)}")
     ax.grid(True, alpha=0.3)
@@ -232,6 +235,7 @@ def figure_eps(
     n_symbols: int = 8,
     h_m: float = DEFAULT_H_M,
     theta_rad: float = DEFAULT_THETA_RAD,
+    against: Literal["offset", "weight"] = "offset",
 ) -> Figure:
     """The error signal eps against the offset d over each r's interval of ``w+`` (the paper's Fig. 7).
 
@@ -243,8 +247,15 @@ def figure_eps(
         n_symbols: L for the random distributions.
         h_m: Altitude in metres.
         theta_rad: Sector half-angle in radians.
+        against: ``offset``: eps against d (the caption of Fig. 7); ``weight``: against the
+            mixture weight ``w+`` itself (as its text describes it).
+
+    Raises:
+        ConfigError: ``against`` is neither, an r outside [0, 1], or p1, p2 not distributions.
     """
-    return _figure(0, rs, p1, p2, seed, n_symbols, h_m, theta_rad)
+    if against not in ("offset", "weight"):
+        raise ConfigError(f"against must be 'offset' or 'weight', got {against!r}")
+    return _figure(0, rs, p1, p2, seed, n_symbols, h_m, theta_rad, against)
 
 
 def figure_first_derivative(
