@@ -548,6 +548,11 @@ def test_a_right_angle_turn_must_be_on_the_pipe() -> None:
         simulate("survey", pipe_path="right-angle", turn_at_m=40.0, pipe_length_m=30.0, duration_s=10.0)
 
 
+def test_a_too_short_bottom_pass_says_how_long_it_must_be() -> None:
+    with pytest.raises(ConfigError, match=r"fit_duration_s=1 gives 20 pings .*use fit_duration_s >= 2\.05"):
+        simulate("straight", fit_duration_s=1.0, duration_s=10.0)
+
+
 def test_the_control_loop_cannot_outrun_the_pings() -> None:
     with pytest.raises(ConfigError, match=r"control_rate_hz=40 is faster than ping_rate_hz=20"):
         simulate("straight", control_rate_hz=40.0, duration_s=10.0)

@@ -787,7 +787,11 @@ def _fit_model(p: Mapping[str, Any], fit_seq: np.random.SeedSequence) -> BottomM
     sonar = _sonar(q)
     n = round(q["duration_s"] * sonar.ping_rate_hz)
     if n < 2 * sonar.steps_per_sweep + 1:
-        raise ConfigError(f"fit_duration_s={q['duration_s']:g} is too short for two sweeps")
+        raise ConfigError(
+            f"fit_duration_s={q['duration_s']:g} gives {n} pings for the bottom-only pass, fewer than "
+            "two sweeps",
+            hint=f"use fit_duration_s >= {(2 * sonar.steps_per_sweep + 1) / sonar.ping_rate_hz:g}",
+        )
     run = _open_loop("bottom-only", 0, q, scene, sonar, n, np.random.default_rng(fit_seq))
     return BottomModel.fit(assemble_scans(iter([run.pings])), n_symbols=q["n_symbols"])
 
