@@ -310,3 +310,25 @@ def test_the_page_gives_the_unit_of_the_models_divergence(campaign: Campaign, tm
         pages[name] = (index.parent / "survey-a.csv.html").read_text(encoding="utf-8")
     assert "median |ε|, min, max (nats)" in pages["kl"]
     assert "median |ε|, min, max (dimensionless)" in pages["hellinger"]
+
+
+def test_an_unreachable_scheduler_is_a_clear_error(campaign: Campaign, tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    import dask
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        out = run_cli(
+            "report",
+            str(campaign.surveys[0]),
+            "--labels",
+            str(campaign.labels),
+            "--bottom",
+            str(campaign.model),
+            "--out",
+            str(tmp_path / "rep"),
+            "--scheduler",
+            "tcp://127.0.0.1:1",
+            ok=False,
+        )
+    assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in out
+    assert "leave out --scheduler" in out

@@ -395,10 +395,23 @@ def _result(future: Any, task: LogTask) -> LogPage:
 
 
 def _run_dask(tasks: Sequence[LogTask], scheduler: Any) -> Iterator[LogPage]:
-    from distributed import Client, as_completed  # noqa: PLC0415 - only for --scheduler
+    try:
+        from distributed import Client, as_completed  # noqa: PLC0415 - only for --scheduler
+    except ImportError as err:
+        raise ConfigError(
+            f"a Dask scheduler was given ({scheduler!r}) but the distributed package is not installed",
+            hint="pip install distributed, or leave out --scheduler to use local processes",
+        ) from err
 
     own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler  # type: ignore[no-untyped-call]
+    try:
+        client = Client(scheduler) if own else scheduler  # type: ignore[no-untyped-call]
+    except (OSError, TimeoutError, ValueError, TypeError) as err:
+        raise ConfigError(
+            f"cannot reach the Dask scheduler {scheduler!r} ({err})",
+            hint="check the address (tcp://HOST:PORT) and that the scheduler is running, "
+            "or leave out --scheduler to use local processes",
+        ) from err
     try:
         futures = client.map(analyse_log, list(tasks), pure=False)
         by_key = {f.key: t for f, t in zip(futures, tasks, strict=True)}
