@@ -607,7 +607,19 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
         pipe = np.zeros((0, 2))
         if pipe_file is not None:
             table = pd.read_csv(pipe_file)
-            pipe = table[["x_m", "y_m"]].to_numpy(np.float64)
+            missing = [c for c in ("x_m", "y_m") if c not in table.columns]
+            if missing:
+                raise click.ClickException(
+                    f"{pipe_file}:1: the pipe CSV lacks column(s) {', '.join(missing)}; it has "
+                    f"{', '.join(map(str, table.columns)) or 'none'}; give the pipe axis as x_m (north), "
+                    "y_m (east) in metres"
+                )
+            try:
+                pipe = table[["x_m", "y_m"]].to_numpy(np.float64)
+            except ValueError as err:
+                raise click.ClickException(
+                    f"{pipe_file}: x_m and y_m must be numbers in metres ({err})"
+                ) from err
         fig = track(frame, pipe)
     _save(fig, output)
 

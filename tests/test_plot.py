@@ -307,5 +307,12 @@ def test_plot_track_of_a_simulated_log(tmp_path: Path) -> None:
     pd.DataFrame({"x_m": [0.0, 30.0], "y_m": [0.0, 0.0]}).to_csv(pipe, index=False)
     run_cli("plot", "track", str(log), "--pipe", str(pipe), "-o", str(tmp_path / "track.png"))
     run_cli("plot", "track", str(log), "--error", "-o", str(tmp_path / "error.png"))
+    bad = tmp_path / "bad-pipe.csv"
+    bad.write_text("east,north\n0,0\n", encoding="utf-8")
+    out = run_cli("plot", "track", str(log), "--pipe", str(bad), "-o", str(tmp_path / "t.png"), ok=False)
+    assert "bad-pipe.csv:1: the pipe CSV lacks column(s) x_m, y_m; it has east, north" in out
+    bad.write_text("x_m,y_m\n0,zero\n", encoding="utf-8")
+    out = run_cli("plot", "track", str(log), "--pipe", str(bad), "-o", str(tmp_path / "t.png"), ok=False)
+    assert "x_m and y_m must be numbers" in out
     assert (tmp_path / "track.png").stat().st_size > 1000
     assert (tmp_path / "error.png").stat().st_size > 1000
