@@ -62,6 +62,12 @@ class SonarlabGroup(click.Group):
             except FileNotFoundError as err:
                 text = str(err) if not err.filename else f"{err.filename}: no such file or folder"
                 raise click.ClickException(f"{text}; check the path") from err
+            except FileExistsError as err:
+                text = err.filename or str(err)
+                raise click.ClickException(
+                    f"{text}: already exists, and sonarlab never overwrites a log; choose another name "
+                    "or remove it first"
+                ) from err
             except IsADirectoryError as err:
                 raise click.ClickException(f"{err.filename}: is a folder, not a file") from err
             except PermissionError as err:

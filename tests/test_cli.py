@@ -208,3 +208,13 @@ def test_data_warnings_are_printed_as_lines(tmp_path: Path) -> None:
     assert result.exit_code == 0, result.output
     assert f"warning: {cut}:3: the last line is incomplete" in result.output
     assert "truncated" in result.output
+
+
+def test_an_existing_output_bag_is_one_line_not_a_traceback(tmp_path: Path) -> None:
+    src = ROOT / "data_fixtures" / "mcap-ros2-sonarecho.mcap"
+    out = tmp_path / "a.bag"
+    run("convert", str(src), str(out))
+    before = out.read_bytes()
+    text = run("convert", str(src), str(out), ok=False)
+    assert "a.bag: already exists, and sonarlab never overwrites a log" in text
+    assert out.read_bytes() == before
