@@ -380,3 +380,21 @@ def test_exports_are_readable_by_others_as_usual_files(store: LabelStore, tmp_pa
     (tmp_path / "h.csv").chmod(0o640)
     store.export_csv(tmp_path / "h.csv")
     assert (tmp_path / "h.csv").stat().st_mode & 0o777 == 0o640
+
+
+def test_a_csv_saved_by_a_spreadsheet_with_a_byte_order_mark_imports(
+    store: LabelStore, demo: Log, tmp_path: Path
+) -> None:
+    path = tmp_path / "excel.csv"
+    path.write_bytes(b"\xef\xbb\xbfscan_index,pipe_angle_deg\r\n1,5\r\n")
+    assert store.import_csv(path, log=demo).imported == 1
+
+
+def test_a_csv_that_is_not_utf8_is_refused_with_its_line(
+    store: LabelStore, demo: Log, tmp_path: Path
+) -> None:
+    path = tmp_path / "latin1.csv"
+    path.write_bytes(b"scan_index,pipe_angle_deg,note\n1,5,ok\n2,6,caf\xe9\n")
+    with pytest.raises(LabelStoreError, match=r"latin1\.csv:3: the file is not UTF-8 text \(byte 0xe9"):
+        store.import_csv(path, log=demo)
+    assert store.labels(None).empty

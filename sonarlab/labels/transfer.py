@@ -22,6 +22,7 @@ adds nothing.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -238,8 +239,23 @@ def _float_cell(row: Mapping[str, str | None], name: str) -> float | None:
 
 
 def _read_rows(path: Path) -> tuple[list[str], list[tuple[int, dict[str, str | None]]]]:
-    """Header and ``(line, row)`` pairs of a CSV file; blank lines are skipped."""
-    with path.open(newline="", encoding="utf-8") as f:
+    """Header and ``(line, row)`` pairs of a CSV file; blank lines are skipped.
+
+    The file is UTF-8, with or without the byte-order mark spreadsheet programs write.
+    """
+    data = path.read_bytes()
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        line = data[: err.start].count(b"\n") + 1
+        raise LabelStoreError(
+            f"the file is not UTF-8 text (byte {data[err.start]:#04x} at offset {err.start})",
+            path=path,
+            line=line,
+            hint="save it as CSV UTF-8 (in a spreadsheet: 'CSV UTF-8'), or convert it, e.g. with "
+            "iconv -f latin1 -t utf-8",
+        ) from err
+    with io.StringIO(text, newline="") as f:
         reader = csv.reader(f)
         try:
             header = next(reader)
@@ -847,7 +863,7 @@ def import_json(store: LabelStore, path: str | os.PathLike[str], *, skip_bad: bo
     """
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(path.read_text(encoding="utf-8-sig"))
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
         line = getattr(err, "lineno", None)
         raise LabelStoreError(f"the file is not JSON ({err})", path=path, line=line) from err
