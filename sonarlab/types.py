@@ -41,7 +41,7 @@ TimeUnit = Literal["ns", "us", "ms", "s", "iso"]
 TimeSource = Literal["header", "log", "synthesized"]
 """Where ``t_ns`` came from: the message header stamp, the log's receive time, or a ping rate."""
 ProblemKind = Literal["truncated", "corrupt", "skipped"]
-LogFormat = Literal["csv", "mcap", "rosbag1", "rosbag2", "pingviewer"]
+LogFormat = Literal["csv", "mcap", "rosbag1", "rosbag2", "pingviewer", "parquet"]
 BoundaryReason = Literal["log", "reversal", "wrap", "gap", "settings"]
 """Why a scan starts or ends: log start/end, sweep reversal, turn wrap, time gap, settings change."""
 BadRowPolicy = Literal["raise", "skip"]

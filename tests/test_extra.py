@@ -40,11 +40,10 @@ def test_extra_streams_round_trip_in_every_format(tmp_path: Path, kind: str) -> 
     assert read_extra(out, "/sonarlab/truth") == [(t, dict(r)) for t, r in TRUTH]
     assert read_extra(out, "/sonarlab/track") == [(t, dict(r)) for t, r in TRACK]
     # The pings are untouched by the streams beside them.
-    if kind != "parquet":
-        log = sl.open_log(out)
-        got = sl.PingBatch.concat(list(log.pings()))
-        assert np.array_equal(got.t_ns, batch.t_ns)
-        assert log.info().n_pings == len(batch)
+    log = sl.open_log(out)
+    got = sl.PingBatch.concat(list(log.pings()))
+    assert np.array_equal(got.t_ns, batch.t_ns)
+    assert log.info().n_pings == len(batch)
 
 
 def test_nan_becomes_null_and_a_missing_stream_lists_the_others(tmp_path: Path) -> None:

@@ -17,6 +17,7 @@ from sonarlab.config import parse_mapping, parse_mounting
 from sonarlab.errors import UnsupportedFormatError
 from sonarlab.io import csv as csv_reader
 from sonarlab.io import mcap as mcap_reader
+from sonarlab.io import parquet as parquet_reader
 from sonarlab.io import pingviewer as pingviewer_reader
 from sonarlab.io import rosbag as rosbag_reader
 from sonarlab.io.base import Log, file_sha256
@@ -56,6 +57,12 @@ READERS: tuple[ReaderEntry, ...] = (
         rosbag_reader.sniff_rosbag2,
         rosbag_reader.Rosbag2Log,
         "ROS2 bag: its folder (sqlite3 or mcap storage) or its .db3 file",
+    ),
+    ReaderEntry(
+        "parquet",
+        parquet_reader.sniff,
+        parquet_reader.ParquetLog,
+        "Parquet table of pings written by sonarlab",
     ),
     ReaderEntry("csv", csv_reader.sniff, csv_reader.CsvLog, "CSV text (sonarlab's own, or mapped)"),
 )

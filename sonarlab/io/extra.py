@@ -140,7 +140,7 @@ def read_all(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
     from sonarlab.io import sniff_format  # noqa: PLC0415 - the registry imports the readers
 
     p = Path(path)
-    fmt = "parquet" if p.suffix.lower() in (".parquet", ".pq") else sniff_format(p)
+    fmt = sniff_format(p)
     if fmt in ("csv", "parquet", "pingviewer"):
         return _read_sidecar(p)
     if fmt == "mcap":

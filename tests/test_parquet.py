@@ -1,0 +1,89 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+import sonarlab as sl
+from sonarlab.angles import apply_mounting
+from sonarlab.io.writers import write_parquet
+from tests.conftest import DEMO, make_batch
+
+
+def _same(a: sl.PingBatch, b: sl.PingBatch) -> None:
+    np.testing.assert_array_equal(a.t_ns, b.t_ns)
+    np.testing.assert_array_equal(a.raw_angle, b.raw_angle)
+    np.testing.assert_array_equal(a.n_samples, b.n_samples)
+    np.testing.assert_array_equal(a.range_step_m, b.range_step_m)
+    width = int(a.n_samples.max())
+    np.testing.assert_array_equal(a.intensities[:, :width], b.intensities[:, :width])
+
+
+def test_a_parquet_table_reads_back_ping_for_ping(tmp_path: Path) -> None:
+    batches = [make_batch(40, 9, seed=1), make_batch(25, 9, seed=2, t0=1_780_308_100_000_000_000)]
+    out = tmp_path / "p.parquet"
+    mounting = sl.Mounting(zero=200.0, direction=-1, unit="grad")
+    assert write_parquet(out, batches, mounting=mounting, metadata={"source_sha256": "ab" * 32}) == 65
+    log = sl.open_log(out)
+    info = log.info()
+    assert info.format == "parquet"
+    assert info.n_pings == 65
+    assert log.mounting == mounting  # the stored mounting applies
+    got = sl.PingBatch.concat(list(log.pings()))
+    _same(got, sl.PingBatch.concat(batches))
+    expected = apply_mounting(got.raw_angle, "grad", mounting)
+    np.testing.assert_allclose(got.angle_rad, expected, atol=1e-12)
+    assert np.abs(got.angle_rad).max() > 0.1
+    assert info.metadata["source_sha256"] == "ab" * 32
+
+
+def test_convert_to_parquet_and_back_keeps_the_scans(tmp_path: Path) -> None:
+    src = sl.open_log(DEMO)
+    out = tmp_path / "demo.parquet"
+    sl.convert(src, out)
+    back = sl.open_log(out)
+    assert sl.scan_table(sl.assemble_scans(back.pings())).equals(
+        sl.scan_table(sl.assemble_scans(src.pings()))
+    )
+
+
+def test_a_cut_parquet_file_is_a_clear_error(tmp_path: Path) -> None:
+    out = tmp_path / "cut.parquet"
+    write_parquet(out, [make_batch(30, 8)])
+    data = out.read_bytes()
+    out.write_bytes(data[: len(data) // 2])
+    with pytest.raises(sl.LogFormatError, match=r"cut\.parquet: not a readable Parquet file .*cut short"):
+        sl.open_log(out)
+
+
+def test_a_damaged_row_group_is_skipped_and_reported(tmp_path: Path) -> None:
+    out = tmp_path / "groups.parquet"
+    batches = [make_batch(20, 8, seed=s, t0=1_780_308_000_000_000_000 + s * 10**10) for s in range(3)]
+    write_parquet(out, batches)
+    meta = pq.ParquetFile(out).metadata
+    assert meta.num_row_groups == 3
+    # Overwrite the middle row group's data pages with garbage, leaving the footer intact.
+    col = meta.row_group(1).column(0)
+    start = col.data_page_offset
+    data = bytearray(out.read_bytes())
+    end = meta.row_group(2).column(0).data_page_offset
+    data[start : start + (end - start) // 2] = b"\xff" * ((end - start) // 2)
+    out.write_bytes(bytes(data))
+    log = sl.open_log(out)
+    with pytest.warns(sl.DataWarning, match="row group 1 .20 pings, from ping 20. cannot be decoded"):
+        problems = log.info().problems
+    with pytest.warns(sl.DataWarning, match="row group 1"):
+        got = sl.PingBatch.concat(list(log.pings()))
+    assert len(got) == 40
+    np.testing.assert_array_equal(got.t_ns, np.concatenate([batches[0].t_ns, batches[2].t_ns]))
+    assert [(p.kind, p.count) for p in problems] == [("corrupt", 20)]
+
+
+def test_a_foreign_parquet_table_says_what_it_lacks(tmp_path: Path) -> None:
+    out = tmp_path / "other.parquet"
+    pq.write_table(pa.table({"time": [1, 2], "value": [0.5, 0.7]}), out)
+    with pytest.raises(sl.LogFormatError, match=r"no column 't_ns', 'raw_angle'.*it has time, value"):
+        sl.open_log(out)
