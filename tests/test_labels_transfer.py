@@ -398,3 +398,19 @@ def test_a_csv_that_is_not_utf8_is_refused_with_its_line(
     with pytest.raises(LabelStoreError, match=r"latin1\.csv:3: the file is not UTF-8 text \(byte 0xe9"):
         store.import_csv(path, log=demo)
     assert store.labels(None).empty
+
+
+def test_a_listing_of_current_labels_imports_back_as_labels(store: LabelStore, tmp_path: Path) -> None:
+    sha = "ab" * 32
+    store.add(sha, 10, pipe_angle_rad=0.2, label_set="alice", annotator="alice", note="n")
+    store.add(sha, 20, kind="unusable", reason="bubbles", label_set="alice", annotator="alice")
+    listing = tmp_path / "listing.csv"
+    store.labels(sha).to_csv(listing, index=False)  # what `sonarlab label list --format csv` writes
+    with LabelStore(tmp_path / "other.db") as other:
+        other.add(sha, 1, side="left")  # the log is known there
+        report = other.import_csv(listing)
+        assert report.imported == 2
+        got = other.labels(sha, "alice")
+        assert got["pipe_angle_rad"].tolist()[0] == 0.2
+        assert got["kind"].tolist() == ["pipe_angle", "unusable"]
+        assert got["reason"].tolist()[1] == "bubbles"

@@ -8,7 +8,8 @@ Two CSV shapes are read:
   ``label_set``, ``confidence``, ``note``, ``reason``, ``source`` (default ``import``),
   ``t_start_ns``, ``t_end_ns``. Empty cells are missing values. A row given by ``scan_index``
   is stored at the middle of that scan. A ``label_set`` or ``annotator`` column wins over the
-  caller's default.
+  caller's default. The output of ``sonarlab label list --format csv`` is such a file (its
+  ``revision`` and ``created_at`` columns are ignored).
 * **History**, as written by :func:`export_csv`: every revision with its ``revision`` number,
   the one it ``supersedes``, ``retracted``, tool, version and time, plus the log's metadata in
   ``log_*`` columns. Importing it restores the chains (ids renumbered, order and links kept).
@@ -75,6 +76,13 @@ LABEL_FILE_COLUMNS: Final = (
     "reason",
 )
 """Columns a labels CSV may have."""
+
+LISTING_ONLY_COLUMNS: Final = ("revision", "created_at")
+"""Columns of ``sonarlab label list --format csv`` that describe the store's revision, not the
+label; a labels CSV may carry them (a listing edited in a spreadsheet imports back) and they are
+ignored."""
+_HISTORY_ONLY: Final = frozenset({"supersedes", "retracted", "tool", "tool_version"})
+"""Columns that make a CSV with ``revision`` a history (from :func:`export_csv`), not a listing."""
 
 _LOG_COLUMNS: Final = ("size_bytes", "format", "topic", "first_path", "first_seen_at")
 EXPORT_COLUMNS: Final = (*HISTORY_COLUMNS, *(f"log_{c}" for c in _LOG_COLUMNS))
@@ -330,7 +338,7 @@ def import_csv(
     """
     path = Path(path)
     header, rows = _read_rows(path)
-    if "revision" in header:
+    if "revision" in header and set(header) >= _HISTORY_ONLY:
         unknown = sorted(set(header) - set(EXPORT_COLUMNS))
         if unknown:
             raise LabelStoreError(
@@ -348,7 +356,7 @@ def import_csv(
                 bad.append(BadRow(str(path), line, str(err)))
         return _restore(store, path, records, bad, skip_bad=skip_bad)
 
-    unknown = sorted(set(header) - set(LABEL_FILE_COLUMNS))
+    unknown = sorted(set(header) - set(LABEL_FILE_COLUMNS) - set(LISTING_ONLY_COLUMNS))
     if unknown:
         raise LabelStoreError(
             f"unknown column {unknown[0]!r}",
