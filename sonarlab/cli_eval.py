@@ -101,7 +101,7 @@ def _save(fig: Figure, output: Path) -> None:
 def _labels_of(labels_file: Path, log_sha256: str) -> pd.DataFrame:
     from sonarlab.labels import LabelStore  # noqa: PLC0415
 
-    with LabelStore(labels_file) as store:
+    with LabelStore(labels_file, read_only=True) as store:
         return store.labels(log_sha256)
 
 

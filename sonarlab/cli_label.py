@@ -63,7 +63,9 @@ def _store(path: Path, *, create: bool = False) -> LabelStore:
             f"{path}: no label store here; give --store PATH, or create one with "
             "`sonarlab label import` or `sonarlab label annotate`"
         )
-    return LabelStore(path)
+    # Reading commands open the store read-only: they work on a read-only share, and never
+    # migrate a colleague's store behind their back.
+    return LabelStore(path, read_only=not create)
 
 
 def _check_label_set(store: LabelStore, store_path: Path, sha: str, label_set: str | None) -> None:

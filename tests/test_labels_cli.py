@@ -149,3 +149,15 @@ def test_a_label_set_the_log_does_not_have_is_an_error_not_an_empty_list(tmp_pat
         for t in s.labels(sha, "bob")["t_ns"]:
             s.retract(sha, int(t), label_set="bob")
     assert "no labels for log" in run("label", "list", str(DEMO), "--store", store, "--label-set", "bob")
+
+
+def test_reading_commands_leave_an_older_store_as_it_is(tmp_path: Path) -> None:
+    from tests.test_labels_store import SHA, _v1_store
+
+    path = tmp_path / "v1.db"
+    _v1_store(path)
+    before = path.read_bytes()
+    assert "1 labels of log" in run("label", "list", SHA, "--store", str(path))
+    run("label", "stats", "--store", str(path))
+    run("label", "export", "-o", str(tmp_path / "h.csv"), "--store", str(path))
+    assert path.read_bytes() == before  # a colleague's older sonarlab can still open it

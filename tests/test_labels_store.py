@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import json
 import math
 import multiprocessing as mp
 import os
@@ -576,3 +577,82 @@ def test_opening_waits_for_another_process_creating_the_store(tmp_path: Path) ->
     other.close()
     thread.join()
     assert opened == [SCHEMA_VERSION]
+
+
+# -- read-only -----------------------------------------------------------------------------------
+
+
+def _v1_store(path: Path) -> None:
+    conn = sqlite3.connect(path, isolation_level=None)
+    migrate(conn, str(path), upto=1)
+    conn.execute("INSERT INTO logs (sha256, first_seen_at) VALUES (?, '2026-01-01T00:00:00Z')", (SHA,))
+    conn.execute(
+        "INSERT INTO annotations (log_sha256, label_set, t_ns, kind, pipe_angle_rad, annotator, source, "
+        "tool, tool_version, created_at) VALUES (?, 'default', 100, 'pipe_angle', -0.2, 'old', 'manual', "
+        "'sonarlab', '0.0.1', '2026-01-01T00:00:01Z')",
+        (SHA,),
+    )
+    conn.close()
+
+
+def test_read_only_reads_an_old_store_as_it_is_and_writes_nothing(tmp_path: Path) -> None:
+    path = tmp_path / "v1.db"
+    _v1_store(path)
+    before = path.read_bytes()
+    with LabelStore(path, read_only=True) as s:
+        assert s.schema_version == 1
+        frame = s.labels(SHA)
+        assert frame["pipe_angle_rad"].tolist() == [-0.2]
+        assert frame["side"].tolist() == ["left"]
+        assert frame["reason"].tolist() == [None]  # a column v1 did not have
+        assert len(s.history(SHA, 100)) == 1
+        with pytest.raises(LabelStoreError, match="opened read-only"):
+            s.add(SHA, 200, side="left")
+        s.export_json(tmp_path / "h.json")  # a consistent snapshot without a write lock
+    assert path.read_bytes() == before  # not migrated, not written
+    assert json.loads((tmp_path / "h.json").read_text())["revisions"][0]["t_ns"] == 100
+    with pytest.raises(FileNotFoundError):
+        LabelStore(tmp_path / "missing.db", read_only=True)
+    assert not (tmp_path / "missing.db").exists()
+
+
+def test_read_only_refuses_what_is_not_a_store_or_is_newer(tmp_path: Path) -> None:
+    (tmp_path / "text.db").write_text("hello")
+    with pytest.raises(LabelStoreError, match=r"text\.db: cannot read the label store"):
+        LabelStore(tmp_path / "text.db", read_only=True)
+    other = sqlite3.connect(tmp_path / "other.db")
+    other.execute("CREATE TABLE t (x)")
+    other.close()
+    with pytest.raises(LabelStoreError, match="not a sonarlab label store"):
+        LabelStore(tmp_path / "other.db", read_only=True)
+    with LabelStore(tmp_path / "new.db"):
+        pass
+    conn = sqlite3.connect(tmp_path / "new.db")
+    conn.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'now', '9.0')")
+    conn.commit()
+    conn.close()
+    with pytest.raises(LabelStoreError, match="schema version 99, newer"):
+        LabelStore(tmp_path / "new.db", read_only=True)
+
+
+def test_read_only_on_a_read_only_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sonarlab.labels.store as store_module
+
+    path = tmp_path / "labels.db"
+    with LabelStore(path) as s:
+        s.add(SHA, 1, side="left")
+    real = store_module._connect
+
+    def no_shm(uri: str, timeout_s: float) -> sqlite3.Connection:
+        # What SQLite says for a WAL store whose -shm file cannot be created (read-only mount).
+        if uri.endswith("?mode=ro"):
+            raise sqlite3.OperationalError("unable to open database file")
+        return real(uri, timeout_s)
+
+    monkeypatch.setattr(store_module, "_connect", no_shm)
+    with LabelStore(path, read_only=True) as ro:
+        assert ro.labels(SHA)["side"].tolist() == ["left"]
+    # Committed labels still in a -wal file would be invisible to an immutable read: refused.
+    (tmp_path / "labels.db-wal").write_bytes(b"\0" * 32)
+    with pytest.raises(LabelStoreError, match=r"labels\.db-wal beside it holds labels not yet written"):
+        LabelStore(path, read_only=True)

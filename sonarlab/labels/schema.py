@@ -22,7 +22,15 @@ from typing import Final
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
 
-__all__ = ["APPLICATION_ID", "MIGRATIONS", "SCHEMA_VERSION", "Migration", "migrate", "schema_version"]
+__all__ = [
+    "APPLICATION_ID",
+    "MIGRATIONS",
+    "SCHEMA_VERSION",
+    "Migration",
+    "check_readable",
+    "migrate",
+    "schema_version",
+]
 
 APPLICATION_ID: Final = 0x534F4E4C
 """``PRAGMA application_id`` of a sonarlab label store ("SONL")."""
@@ -165,6 +173,33 @@ def schema_version(conn: sqlite3.Connection) -> int:
         return 0
     found = conn.execute("SELECT max(version) FROM schema_migrations").fetchone()[0]
     return int(found or 0)
+
+
+def check_readable(conn: sqlite3.Connection, path: str) -> int:
+    """Check, without writing, that a database is a label store this sonarlab can read.
+
+    Returns:
+        Its schema version (older ones are read as they are).
+
+    Raises:
+        LabelStoreError: not a label store, or one of a newer schema.
+    """
+    app = conn.execute("PRAGMA application_id").fetchone()[0]
+    current = schema_version(conn)
+    if current == 0 or app != APPLICATION_ID:
+        raise LabelStoreError(
+            "the database is not a sonarlab label store",
+            path=path,
+            hint="give --store (--labels) an existing label store",
+        )
+    if current > SCHEMA_VERSION:
+        raise LabelStoreError(
+            f"the label store has schema version {current}, newer than this sonarlab's "
+            f"{SCHEMA_VERSION} (sonarlab {__version__})",
+            path=path,
+            hint="upgrade sonarlab to open it; the store was left untouched",
+        )
+    return current
 
 
 def migrate(conn: sqlite3.Connection, path: str, *, upto: int = SCHEMA_VERSION) -> int:

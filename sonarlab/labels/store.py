@@ -25,6 +25,7 @@ without bounds that continues a chain inherits the bounds of the head it superse
 
 from __future__ import annotations
 
+import errno
 import math
 import operator
 import os
@@ -43,7 +44,7 @@ import numpy as np
 
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
-from sonarlab.labels.schema import migrate
+from sonarlab.labels.schema import check_readable, migrate
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -341,10 +342,15 @@ class LabelStore:
     Args:
         path: The store's file; created (with its schema) when it does not exist.
         timeout_s: How long a write waits for another process's transaction to finish.
+        read_only: Open for reading only: the file is neither created nor migrated nor written
+            (writes raise :class:`~sonarlab.errors.LabelStoreError`), and a store on a
+            read-only file system or share opens too. A store of an older schema is read as it
+            is.
 
     Raises:
         LabelStoreError: the file is not a label store, is damaged, or was written by a newer
             sonarlab.
+        FileNotFoundError: ``read_only`` and the file does not exist.
 
     Example:
         >>> with LabelStore("labels.db") as store:  # doctest: +SKIP
@@ -352,11 +358,29 @@ class LabelStore:
         ...     table = store.labels(log.sha256())
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, timeout_s: float = 30.0) -> None:
+    def __init__(
+        self, path: str | os.PathLike[str], *, timeout_s: float = 30.0, read_only: bool = False
+    ) -> None:
         self.path = Path(path)
         if self.path.is_dir():
             raise LabelStoreError("the label store path is a folder", path=self.path, hint="give a file name")
         self._depth = 0
+        self.read_only = read_only
+        if read_only:
+            self._conn = _open_read_only(self.path, timeout_s)
+            try:
+                self.schema_version = check_readable(self._conn, str(self.path))
+            except sqlite3.DatabaseError as err:
+                self._conn.close()
+                raise LabelStoreError(
+                    f"cannot read the label store ({err})",
+                    path=self.path,
+                    hint="check that the file is a sonarlab label store",
+                ) from err
+            except BaseException:
+                self._conn.close()
+                raise
+            return
         try:
             conn = sqlite3.connect(self.path, timeout=timeout_s, isolation_level=None)
         except sqlite3.Error as err:
@@ -413,6 +437,12 @@ class LabelStore:
         """
         conn = self._conn
         depth = self._depth
+        if self.read_only:
+            raise LabelStoreError(
+                "the label store was opened read-only",
+                path=self.path,
+                hint="open it without read_only to write",
+            )
         with self._translate():
             conn.execute("BEGIN IMMEDIATE" if depth == 0 else f"SAVEPOINT sp{depth}")
         self._depth = depth + 1
@@ -826,6 +856,45 @@ class LabelStore:
         return export_json(self, path)
 
 
+def _connect(uri: str, timeout_s: float) -> sqlite3.Connection:
+    conn = sqlite3.connect(uri, uri=True, timeout=timeout_s, isolation_level=None)
+    conn.row_factory = sqlite3.Row
+    return conn
+
+
+def _open_read_only(path: Path, timeout_s: float) -> sqlite3.Connection:
+    """A read-only connection to a store, on a writable folder or a read-only one.
+
+    ``mode=ro`` sees what concurrent writers commit, but a WAL database needs its ``-shm`` file,
+    which a read-only file system cannot hold. There, no one can be writing, and the file is
+    opened as immutable, unless a ``-wal`` file beside it holds committed labels not yet in the
+    main file (a writer that crashed): those would be missed, so that is an error.
+    """
+    if not path.is_file():
+        raise FileNotFoundError(errno.ENOENT, "no label store here", str(path))
+    uri = path.resolve().as_uri()
+    try:
+        conn = _connect(f"{uri}?mode=ro", timeout_s)
+        conn.execute("SELECT count(*) FROM sqlite_master").fetchone()
+    except sqlite3.DatabaseError as err:
+        if not (isinstance(err, sqlite3.OperationalError) and "unable to open" in str(err)):
+            raise LabelStoreError(
+                f"cannot read the label store ({err})",
+                path=path,
+                hint="check that the file is a sonarlab label store",
+            ) from err
+        wal = path.with_name(path.name + "-wal")
+        if wal.is_file() and wal.stat().st_size > 0:
+            raise LabelStoreError(
+                f"cannot read the label store on a read-only folder: {wal.name} beside it holds "
+                "labels not yet written into the store itself",
+                path=path,
+                hint="copy the store with its -wal file to a writable folder and open it there once",
+            ) from err
+        conn = _connect(f"{uri}?immutable=1", timeout_s)
+    return conn
+
+
 def _use_wal(conn: sqlite3.Connection, path: Path, timeout_s: float) -> None:
     """Switch the store to WAL, waiting for other processes' transactions like any write would.
 
@@ -876,7 +945,7 @@ def _frame(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> pd.Data
     data: dict[str, Any] = {}
     for name in columns:
         key = "id" if name == "revision" else name
-        values = [r[key] for r in rows]
+        values = [r.get(key) for r in rows]  # .get: a store of an older schema read as it is
         if name in ("revision", "t_ns"):
             data[name] = np.array(values, dtype=np.int64)
         elif name in _INT_COLUMNS:

@@ -31,6 +31,7 @@ import re
 import sqlite3
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -748,11 +749,26 @@ def _newest_after(conn: Any, rid: int) -> int:
 
 
 def _snapshot(store: LabelStore) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The logs and revisions as of one moment (one transaction; a read one when read-only)."""
     conn = store._conn
-    with store.atomic():
+    with _one_read(store):
         logs = [dict(r) for r in conn.execute("SELECT * FROM logs ORDER BY first_seen_at, sha256")]
         revisions = store.revisions()
     return logs, revisions
+
+
+@contextmanager
+def _one_read(store: LabelStore) -> Iterator[None]:
+    if not store.read_only:
+        with store.atomic():
+            yield
+        return
+    with store._translate():
+        store._conn.execute("BEGIN")
+    try:
+        yield
+    finally:
+        store._conn.execute("COMMIT")
 
 
 def _history_rows(store: LabelStore) -> Iterator[dict[str, Any]]:

@@ -243,7 +243,7 @@ def _analyse(task: LogTask) -> LogPage:
     info = log.info()
     model = BottomModel.load(task.bottom_path)
     results = replay(log, model, half_angle_rad=task.half_angle_rad)
-    with LabelStore(task.labels_path) as store:
+    with LabelStore(task.labels_path, read_only=True) as store:
         labels = store.labels(info.sha256)
     ev = evaluate(results, labels, label_set=task.label_set, dead_band_rad=task.dead_band_rad)
     files: dict[str, bytes] = {}
@@ -490,7 +490,7 @@ def build(
     labels_abs = str(Path(labels_path).resolve())
     bottom_abs = str(Path(bottom_path).resolve())
     BottomModel.load(bottom_abs)
-    with LabelStore(labels_abs) as store:
+    with LabelStore(labels_abs, read_only=True) as store:
         sets = store.label_sets()
     if label_set is not None and label_set not in sets:
         raise ConfigError(
