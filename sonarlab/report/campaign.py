@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from sonarlab._version import __version__
 from sonarlab.errors import ConfigError
+from sonarlab.io.base import file_sha256
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -136,15 +137,6 @@ def _png(fig: Figure) -> bytes:
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=FIGURE_DPI)
     return buf.getvalue()
-
-
-def file_sha256(path: str | os.PathLike[str]) -> str:
-    """SHA-256 of a file's bytes, hex."""
-    digest = hashlib.sha256()
-    with Path(path).open("rb") as f:
-        while block := f.read(1 << 20):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def label_snapshot(labels: pd.DataFrame, label_set: str | None) -> dict[str, Any]:
