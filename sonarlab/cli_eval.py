@@ -420,17 +420,20 @@ def plot_scan(
     """
     from sonarlab.criterion import BottomModel  # noqa: PLC0415
     from sonarlab.plot import scan as scan_figure  # noqa: PLC0415
+    from sonarlab.plot.evaluation import EPS_UNITS  # noqa: PLC0415
 
     _check_figure_path(output)
     opened = _open(ctx, log, **options)
     found = _find_scan(opened, scan_index, half_angle)
-    result = None if model_file is None else BottomModel.load(model_file).evaluate_scan(found)
+    model = None if model_file is None else BottomModel.load(model_file)
+    result = None if model is None else model.evaluate_scan(found)
+    eps_unit = None if model is None else EPS_UNITS.get(model.options.divergence)
     label: float | dict[str, Any] | None = (
         math.radians(pipe_angle)
         if pipe_angle is not None
         else _label_row(labels_file, opened, found, label_set)
     )
-    _save(scan_figure(found, result=result, label=label), output)
+    _save(scan_figure(found, result=result, label=label, eps_unit=eps_unit), output)
 
 
 @plot.command("profiles")

@@ -197,6 +197,8 @@ def test_scan_fan_with_eps_and_pipe_centre(model_and_scans: tuple[BottomModel, l
     title = ax.get_title()
     assert f"ε = {result.eps:+.3f}" in title
     assert f"pipe at {math.degrees(angle):+.1f}° (starboard)" in title
+    with_unit = slp.scan(s, result=result, eps_unit="nats").axes[0].get_title()
+    assert f"ε = {result.eps:+.3f} nats" in with_unit
     assert "wrong sign" not in title
     names = [ln.get_label() for ln in ax.get_lines()]
     assert "sonar axis" in names

@@ -58,6 +58,7 @@ def scan(
     vmax: float | None = None,
     cmap: str = "viridis",
     figsize: tuple[float, float] = (6.4, 5.2),
+    eps_unit: str | None = None,
 ) -> Figure:
     """One scan as a fan image with the sonar axis, the marked pipe centre and eps (Figs. 2, 17).
 
@@ -70,6 +71,8 @@ def scan(
         vmax: Top of the colour scale (raw intensity units); None: the scan's maximum.
         cmap: A matplotlib colormap name.
         figsize: Figure size in inches.
+        eps_unit: Unit of eps in the title (``nats`` for the KL divergence; see
+            :data:`sonarlab.plot.evaluation.EPS_UNITS`); None or ``dimensionless``: none shown.
 
     Returns:
         A figure with the fan (across-track and depth in metres, or samples when the log gives no
@@ -93,7 +96,8 @@ def scan(
     parts = [f"scan {scan.index}"]
     eps = _float(_field(result, "eps")) if result is not None else math.nan
     if result is not None:
-        parts.append(f"ε = {eps:+.3f}" if math.isfinite(eps) else "ε undefined")
+        unit = "" if eps_unit in (None, "dimensionless") else f" {eps_unit}"
+        parts.append(f"ε = {eps:+.3f}{unit}" if math.isfinite(eps) else "ε undefined")
     label_sign = 0.0
     if math.isfinite(angle):
         label_sign = math.copysign(1.0, angle) if angle != 0 else 0.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import json
@@ -256,7 +257,14 @@ def _analyse(task: LogTask) -> LogPage:
     add("series.png", series(results, labels, eps_label=eps_label, label_set=ev.label_set,
                              dead_band_rad=task.dead_band_rad),
         "eps over time, with the labels below")  # fmt: skip
-    misses = _miss_images(task, ev, assemble_scans(log.pings(), task.half_angle_rad), scan, files)
+    eps_unit = EPS_UNITS.get(model.options.divergence)
+    misses = _miss_images(
+        task,
+        ev,
+        assemble_scans(log.pings(), task.half_angle_rad),
+        functools.partial(scan, eps_unit=eps_unit),
+        files,
+    )
     summary = {
         "log_sha256": info.sha256,
         "format": info.format,
@@ -312,7 +320,7 @@ def _analyse(task: LogTask) -> LogPage:
             misses=misses,
             n_misses=len(ev.misses),
             provenance=provenance,
-            eps_unit=EPS_UNITS.get(model.options.divergence, "unit of the divergence"),
+            eps_unit=eps_unit or "unit of the divergence",
             generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
         )
     )
