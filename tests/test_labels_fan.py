@@ -94,6 +94,7 @@ def test_draw_fan_draws_axis_pipe_and_a_colourbar_mappable() -> None:
     pipe = lines["pipe centre"]
     end = np.asarray(pipe.get_xdata(), float)[1], np.asarray(pipe.get_ydata(), float)[1]
     assert end[0] > 0 and end[1] > 0
+    assert pipe.get_path_effects()  # white with a dark edge: visible on echoes and in the legend
     assert ax.yaxis_inverted()
     assert "(m)" in ax.get_xlabel() and "starboard" in ax.get_xlabel()
     assert "depth" in ax.get_ylabel()

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -199,6 +201,16 @@ def test_scan_fan_with_eps_and_pipe_centre(model_and_scans: tuple[BottomModel, l
     assert f"pipe at {math.degrees(angle):+.1f}° (starboard)" in title
     with_unit = slp.scan(s, result=result, eps_unit="nats").axes[0].get_title()
     assert f"ε = {result.eps:+.3f} nats" in with_unit
+    # the longest title (eps, unit, label, wrong sign) fits inside the figure, even over the narrow
+    # fan of a small sector
+    from tests.test_labels_fan import make_scan
+
+    narrow = replace(make_scan([-20.0, -10.0, 0.0, 10.0, 20.0], width=40), index=12345)
+    full = slp.scan(narrow, result={"eps": -12.951}, label=math.radians(16.9), eps_unit="nats")
+    FigureCanvasAgg(full).draw()  # type: ignore[no-untyped-call]
+    box = full.axes[0].title.get_window_extent()
+    assert "wrong sign" in full.axes[0].get_title()
+    assert full.bbox.x0 <= box.x0 and box.x1 <= full.bbox.x1
     assert "wrong sign" not in title
     names = [ln.get_label() for ln in ax.get_lines()]
     assert "sonar axis" in names

@@ -133,6 +133,8 @@ def draw_fan(
     if axis_line:
         ax.plot([0.0, 0.0], [0.0, reach], color="red", linewidth=1.5, label="sonar axis")
     if pipe_angle_rad is not None and math.isfinite(pipe_angle_rad):
+        from matplotlib import patheffects  # noqa: PLC0415
+
         ax.plot(
             [0.0, reach * math.sin(pipe_angle_rad)],
             [0.0, reach * math.cos(pipe_angle_rad)],
@@ -140,6 +142,8 @@ def draw_fan(
             linestyle="--",
             linewidth=1.5,
             label="pipe centre",
+            # A dark edge keeps the white line visible on bright echoes and in the (white) legend.
+            path_effects=[patheffects.withStroke(linewidth=3.0, foreground="black")],
         )
     unit = "m" if in_metres else "samples"
     ax.set_xlabel(f"across-track ({unit}), starboard →")

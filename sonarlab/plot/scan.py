@@ -109,7 +109,9 @@ def scan(
         parts.append(f"label: {kind}")
     if math.isfinite(eps) and eps != 0 and label_sign != 0 and math.copysign(1.0, eps) != label_sign:
         parts.append("wrong sign")
-    ax.set_title(" · ".join(parts))
+    # Two lines: the scan and its eps, then the label; on one line the title outgrows the figure.
+    title = " · ".join(parts[:2]) + ("\n" + " · ".join(parts[2:]) if len(parts) > 2 else "")
+    ax.set_title(title)
     ax.legend(loc="lower right", fontsize="x-small")
     return fig
 
