@@ -332,3 +332,25 @@ def test_an_unreachable_scheduler_is_a_clear_error(campaign: Campaign, tmp_path:
         )
     assert "cannot reach the Dask scheduler 'tcp://127.0.0.1:1'" in out
     assert "leave out --scheduler" in out
+
+
+def test_a_log_without_labels_says_why_on_its_page(campaign: Campaign, tmp_path: Path) -> None:
+    with LabelStore(tmp_path / "empty.db"):
+        pass
+    index = build(
+        campaign.surveys[:1],
+        labels_path=tmp_path / "empty.db",
+        bottom_path=campaign.model,
+        out_dir=tmp_path / "rep",
+        half_angle_rad=HALF,
+    )
+    page = (index.parent / "survey-a.csv.html").read_text(encoding="utf-8")
+    assert "The label store holds no labels for this log." in page
+    labelled = build(
+        campaign.surveys[:1],
+        labels_path=campaign.labels,
+        bottom_path=campaign.model,
+        out_dir=tmp_path / "rep2",
+        half_angle_rad=HALF,
+    )
+    assert "holds no labels" not in (labelled.parent / "survey-a.csv.html").read_text(encoding="utf-8")
