@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import json
 import math
+import sqlite3
 import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -72,6 +73,18 @@ class SonarlabGroup(click.Group):
                 raise click.ClickException(f"{err.filename}: is a folder, not a file") from err
             except PermissionError as err:
                 raise click.ClickException(f"{err.filename}: permission denied") from err
+            except OSError as err:  # a full disk, a lost network share, ...
+                where = f"{err.filename}: " if err.filename else ""
+                text = f"{where}{err.strerror or err}; check the file and its disk"
+                raise click.ClickException(text) from err
+            except UnicodeDecodeError as err:
+                raise click.ClickException(
+                    f"a text file is not UTF-8 ({err.reason} at byte {err.start}); save it as UTF-8"
+                ) from err
+            except sqlite3.Error as err:
+                raise click.ClickException(
+                    f"SQLite: {err}; check that the file is a label store and that its disk is writable"
+                ) from err
 
 
 @click.group(cls=SonarlabGroup, context_settings={"help_option_names": ["-h", "--help"]})

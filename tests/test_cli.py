@@ -218,3 +218,12 @@ def test_an_existing_output_bag_is_one_line_not_a_traceback(tmp_path: Path) -> N
     text = run("convert", str(src), str(out), ok=False)
     assert "a.bag: already exists, and sonarlab never overwrites a log" in text
     assert out.read_bytes() == before
+
+
+def test_a_full_disk_is_one_line_not_a_traceback(tmp_path: Path) -> None:
+    if not Path("/dev/full").exists():
+        pytest.skip("no /dev/full on this system")
+    out = tmp_path / "full.csv"
+    out.symlink_to("/dev/full")
+    text = run("pings", str(DEMO), "-o", str(out), ok=False)
+    assert "No space left on device; check the file and its disk" in text
