@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shlex
 from typing import Any
 
 import numpy as np
@@ -18,7 +19,7 @@ from sonarlab.io.messages import (
     message_definition,
 )
 from sonarlab.io.rosmsg import Encoding
-from tests.conftest import make_batch
+from tests.conftest import ROOT, make_batch
 
 RAW_PING_DEF = """uint8 mode
 uint8 gain_setting
@@ -352,3 +353,17 @@ def test_choose_topic() -> None:
         choose_topic("x.mcap", custom, ts, requested=None, mapping=None)
     mapped = sl.FieldMapping(type="my_sonar/Echo", angle="angle", intensities="bins[].intensity")
     assert choose_topic("x.mcap", custom, ts, requested=None, mapping=mapped)[0] == "/echo"
+
+
+def test_the_suggested_mapping_for_a_custom_type_reads_it() -> None:
+    path = ROOT / "data_fixtures" / "mcap-ros2-custom-bins.mcap"
+    with pytest.raises(sl.UnsupportedMessageError) as caught:
+        sl.open_log(path).info()
+    hint = str(caught.value).split("e.g. ", 1)[1]
+    assert "intensities=bins[].intensity" in hint
+    assert "range_step_m=bin_distance_step" in hint
+    words = shlex.split(hint)
+    mapping = dict(w.split("=", 1) for w in words[1::2])
+    log = sl.open_log(path, mapping=mapping)
+    assert log.info().n_pings > 0
+    assert np.isfinite(next(iter(log.pings())).range_step_m).all()

@@ -531,7 +531,11 @@ def adapter_for(msgtype: str, typestore: Any, mapping: FieldMapping | None = Non
 
 
 def mapping_example(msgtype: str, typestore: Any) -> str:
-    """A mapping that would read ``msgtype``, guessed from its fields, for error messages."""
+    """A mapping that would read ``msgtype``, guessed from its fields, for error messages.
+
+    A sequence of structs (``Bin[] bins`` with a ``uint8 intensity`` inside) is suggested as the
+    path ``bins[].intensity``; a field named like a step or resolution as ``range_step_m``.
+    """
     name = normalize_type(msgtype)
     fields = dict(typestore.fielddefs.get(name, ([], []))[1])
     angle = next((f for f in fields if "angle" in f.lower()), "angle")
@@ -539,9 +543,17 @@ def mapping_example(msgtype: str, typestore: Any) -> str:
     inten = next(
         (f for f in seq if "intens" in f.lower() or "data" in f.lower()), seq[0] if seq else "intensities"
     )
+    element = fields.get(inten, (0, ((0, None), 0)))[1][0] if inten in seq else (0, None)
+    if int(element[0]) == 2:  # a sequence of structs: point at the intensity inside
+        inner = dict(typestore.fielddefs.get(normalize_type(str(element[1])), ([], []))[1])
+        numeric = [f for f, d in inner.items() if int(d[0]) == 1]
+        leaf = next((f for f in numeric if "intens" in f.lower() or "value" in f.lower()), None)
+        inten = f"{inten}[].{leaf or (numeric[-1] if numeric else '<field>')}"
+    step_words = ("step", "resolution", "bin_size", "spacing")
+    step = next((f for f in fields if any(k in f.lower() for k in step_words)), None)
+    step_text = f" --map range_step_m={step}" if step else " (and range_step_m=<field or metres>)"
     return (
-        f"--map type={msgtype} --map angle={angle} --map angle_unit=deg --map intensities={inten}"
-        " (and range_step_m=<field or metres>)"
+        f"--map type={msgtype} --map angle={angle} --map angle_unit=deg --map intensities={inten}{step_text}"
     )
 
 
