@@ -262,8 +262,8 @@ def replay(
     Returns:
         One row per scan with the columns of :data:`RESULT_COLUMNS`: ``eps`` > 0 means the pipe
         is to starboard; ``status`` says why eps is NaN where it is (see
-        :data:`sonarlab.criterion.STATUSES`). ``attrs`` holds the log's SHA-256 and the model's
-        provenance. The numbers are exactly those of
+        :data:`sonarlab.criterion.STATUSES`). ``attrs`` holds the log's SHA-256, the model's
+        provenance and the divergence (``kl``, ...). The numbers are exactly those of
         ``model.evaluate_scans(assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad))``;
         without adaptation, a log's scans are evaluated a chunk at a time
         (:meth:`BottomModel.evaluate_counts`), their symbols computed per reader batch.
@@ -309,6 +309,7 @@ def replay(
     frame = _frame(columns)
     frame.attrs["log_sha256"] = source
     frame.attrs["model"] = model.provenance.to_dict()
+    frame.attrs["divergence"] = opts.divergence  # the unit of eps follows it
     return frame
 
 

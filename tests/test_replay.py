@@ -15,6 +15,7 @@ import sonarlab as sl
 from sonarlab.cli import main
 from sonarlab.io.csv import write_csv
 from sonarlab.replay import RESULT_COLUMNS, fit_bottom, parse_scan_range, replay
+from tests.conftest import DEMO
 from tests.test_criterion import HALF, sector_log
 
 PIPE_SIDES = np.array([0.4, -0.4, 0.3, -0.5, 0.6, -0.3, 0.45, -0.45, 0.35, -0.6] * 2)
@@ -206,3 +207,11 @@ def test_replay_of_no_scans_has_the_columns_and_types(logs: tuple[Path, Path]) -
     assert empty["eps"].dtype == np.float64
     assert empty["n_pings"].dtype == np.int64
     assert empty["complete"].dtype == bool
+
+
+def test_results_record_the_divergence_they_used() -> None:
+    log = sl.open_log(DEMO)
+    model = sl.fit_bottom(log, scans=(0, 4))
+    assert sl.replay(log, model).attrs["divergence"] == "kl"
+    hellinger = sl.CriterionOptions(divergence="hellinger")
+    assert sl.replay(log, model, options=hellinger).attrs["divergence"] == "hellinger"
