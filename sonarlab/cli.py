@@ -66,7 +66,7 @@ class SonarlabGroup(click.Group):
             except FileExistsError as err:
                 text = err.filename or str(err)
                 raise click.ClickException(
-                    f"{text}: already exists, and sonarlab never overwrites a log; choose another name "
+                    f"{text}: already exists, and sonarlab does not overwrite it; choose another name "
                     "or remove it first"
                 ) from err
             except IsADirectoryError as err:

@@ -216,7 +216,7 @@ def test_an_existing_output_bag_is_one_line_not_a_traceback(tmp_path: Path) -> N
     run("convert", str(src), str(out))
     before = out.read_bytes()
     text = run("convert", str(src), str(out), ok=False)
-    assert "a.bag: already exists, and sonarlab never overwrites a log" in text
+    assert "a.bag: already exists, and sonarlab does not overwrite it" in text
     assert out.read_bytes() == before
 
 
