@@ -577,7 +577,8 @@ def plot_series(
     "--pipe",
     "pipe_file",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="CSV of the pipe axis with columns x_m (north), y_m (east), in metres, as the simulator's scene.",
+    help="CSV of the pipe axis with columns x_m (north), y_m (east), in metres (default: the log's "
+    "/sonarlab/pipe stream, which `sonarlab simulate` writes).",
 )
 @click.option("--error", "show_error", is_flag=True, help="Plot the tracking error over time instead.")
 @_output_figure
@@ -585,10 +586,11 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
     """A simulated run: the trajectory against the pipe, or the tracking error (Figs. 10-15).
 
     LOG is a log written by `sonarlab simulate`; its /sonarlab/track stream holds the vehicle's
-    track.
+    track and its /sonarlab/pipe stream the pipe's axis.
 
     \b
     Example:
+      sonarlab plot track run.mcap -o trajectory.png
       sonarlab plot track run.mcap --pipe pipe.csv -o trajectory.png
       sonarlab plot track run.mcap --error -o tracking-error.png
     """
@@ -607,7 +609,6 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
     if show_error:
         fig = tracking_error(frame)
     else:
-        pipe = np.zeros((0, 2))
         if pipe_file is not None:
             table = pd.read_csv(pipe_file)
             missing = [c for c in ("x_m", "y_m") if c not in table.columns]
@@ -623,8 +624,27 @@ def plot_track(log: Path, pipe_file: Path | None, show_error: bool, output: Path
                 raise click.ClickException(
                     f"{pipe_file}: x_m and y_m must be numbers in metres ({err})"
                 ) from err
+        else:
+            pipe = _pipe_stream(log)
         fig = track(frame, pipe)
     _save(fig, output)
+
+
+def _pipe_stream(log: Path) -> Any:
+    """The pipe's axis from a simulated log's ``/sonarlab/pipe`` stream, (n, 2) metres (empty if none)."""
+    import numpy as np  # noqa: PLC0415
+
+    from sonarlab.io import extra_topics, read_extra  # noqa: PLC0415
+
+    if "/sonarlab/pipe" not in extra_topics(log):
+        return np.zeros((0, 2))
+    (_, record), *_ = read_extra(log, "/sonarlab/pipe")
+    try:
+        return np.column_stack([np.asarray(record["x_m"], float), np.asarray(record["y_m"], float)])
+    except (KeyError, TypeError, ValueError) as err:
+        raise click.ClickException(
+            f"{log}: the /sonarlab/pipe record is not x_m and y_m lists of metres ({err}); pass --pipe"
+        ) from err
 
 
 # -- report -----------------------------------------------------------------------------------

@@ -20,6 +20,7 @@ from sonarlab.errors import ConfigError
 from sonarlab.evaluate import Evaluation
 from sonarlab.evaluate import evaluate as sl_evaluate
 from sonarlab.types import Scan
+from tests.conftest import ROOT
 from tests.test_criterion import scans_of, seabed_scans, sector_log
 from tests.test_evaluate import Campaign, at, labels, make_campaign, results, run_cli
 
@@ -330,3 +331,20 @@ def test_plot_track_of_a_simulated_log(tmp_path: Path) -> None:
     assert "x_m and y_m must be numbers" in out
     assert (tmp_path / "track.png").stat().st_size > 1000
     assert (tmp_path / "error.png").stat().st_size > 1000
+
+
+def test_plot_track_takes_the_pipe_from_a_simulated_log(tmp_path: Path) -> None:
+    from sonarlab.cli_eval import _pipe_stream
+    from sonarlab.io import read_extra
+    from sonarlab.sim import PIPE_TOPIC, simulate
+
+    run = simulate("straight", 0, duration_s=20.0, fit_duration_s=60.0)
+    log = tmp_path / "run.mcap"
+    run.write(log)
+    ((_, record),) = read_extra(log, PIPE_TOPIC)
+    np.testing.assert_allclose(np.column_stack([record["x_m"], record["y_m"]]), run.pipe_xy)
+    np.testing.assert_allclose(_pipe_stream(log), run.pipe_xy)
+    run_cli("plot", "track", str(log), "-o", str(tmp_path / "track.png"))
+    assert (tmp_path / "track.png").stat().st_size > 1000
+    # A log without the stream still plots the track alone.
+    assert _pipe_stream(ROOT / "data_fixtures" / "mcap-ros2-sonarecho.mcap").shape == (0, 2)

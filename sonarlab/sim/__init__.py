@@ -12,6 +12,7 @@ from __future__ import annotations
 from sonarlab.sim.scenarios import (
     EPOCH_NS,
     PARAMETERS,
+    PIPE_TOPIC,
     SCENARIOS,
     TRACK_TOPIC,
     TRUTH_TOPIC,
@@ -26,6 +27,7 @@ from sonarlab.sim.truth import TRUTH_LABEL_SET, truth_labels
 __all__ = [
     "EPOCH_NS",
     "PARAMETERS",
+    "PIPE_TOPIC",
     "SCENARIOS",
     "TRACK_TOPIC",
     "TRUTH_LABEL_SET",

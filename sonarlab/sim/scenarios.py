@@ -35,6 +35,7 @@ if TYPE_CHECKING:
 __all__ = [
     "EPOCH_NS",
     "PARAMETERS",
+    "PIPE_TOPIC",
     "SCENARIOS",
     "TRACK_TOPIC",
     "TRUTH_TOPIC",
@@ -50,6 +51,8 @@ EPOCH_NS: Final = 1_767_225_600_000_000_000
 """2026-01-01T00:00:00Z in ns: the time of every run's first ping."""
 TRUTH_TOPIC: Final = "/sonarlab/truth"
 TRACK_TOPIC: Final = "/sonarlab/track"
+PIPE_TOPIC: Final = "/sonarlab/pipe"
+"""One record: the pipe's axis as a polyline, ``x_m`` (north) and ``y_m`` (east) lists in metres."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -424,13 +427,22 @@ class SimRun:
         }
 
     def extra(self) -> dict[str, list[tuple[int, dict[str, Any]]]]:
-        """The truth and the track as extra JSON streams (``/sonarlab/truth``, ``/sonarlab/track``)."""
+        """The truth, the track and the pipe's axis as extra JSON streams.
+
+        ``/sonarlab/truth`` (per scan), ``/sonarlab/track`` (per ping) and, when there is a pipe,
+        ``/sonarlab/pipe`` (one record holding the polyline).
+        """
         truth = self.truth
         if self.results is not None:
             truth = truth.assign(eps=self.results["eps"].to_numpy())
         truth_records = [(int(row["t_start_ns"]), _json_safe(row)) for row in truth.to_dict(orient="records")]
         track_records = [(int(row["t_ns"]), _json_safe(row)) for row in self.track.to_dict(orient="records")]
-        return {TRUTH_TOPIC: truth_records, TRACK_TOPIC: track_records}
+        out = {TRUTH_TOPIC: truth_records, TRACK_TOPIC: track_records}
+        if len(self.pipe_xy):
+            xy = np.asarray(self.pipe_xy, np.float64)
+            first = int(self.pings.t_ns[0]) if len(self.pings) else EPOCH_NS
+            out[PIPE_TOPIC] = [(first, {"x_m": xy[:, 0].tolist(), "y_m": xy[:, 1].tolist()})]
+        return out
 
     def write(self, path: str | Path, format: WriteFormat | None = None) -> int:  # noqa: A002
         """Write the pings with the truth and track streams, in any writer format.
