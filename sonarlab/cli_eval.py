@@ -24,6 +24,7 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
     from sonarlab.criterion import BottomModel, CriterionOptions
+    from sonarlab.evaluate import Evaluation
     from sonarlab.io.base import Log
     from sonarlab.types import FieldMapping, Mounting, Scan
 
@@ -207,6 +208,13 @@ def _angle_table(by_angle: pd.DataFrame) -> str:
     type=click.Path(dir_okay=False, path_type=Path),
     help="Write the per-scan table as CSV.",
 )
+@click.option(
+    "--metrics-csv",
+    "metrics_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the metrics as CSV: one row for all scans and one per |pipe angle| bin, with "
+    "counts, agreement and interval (a row per divergence too with --compare).",
+)
 @_log_options
 @click.pass_context
 def evaluate_cmd(
@@ -222,6 +230,7 @@ def evaluate_cmd(
     compare: bool,
     json_file: Path | None,
     csv_file: Path | None,
+    metrics_file: Path | None,
     **options: Any,
 ) -> None:
     """Compare the sign of eps with the labelled pipe side (the paper's sea-trial statistics).
@@ -233,6 +242,7 @@ def evaluate_cmd(
     \b
     Example:
       sonarlab evaluate dive.mcap --labels labels.db --bottom bottom.json --json metrics.json
+      sonarlab evaluate dive.mcap --labels labels.db --bottom bottom.json --metrics-csv metrics.csv
       sonarlab evaluate dive.mcap --labels labels.db --label-set alice --bottom bottom.json --compare
     """
     from sonarlab import __version__  # noqa: PLC0415
@@ -304,6 +314,39 @@ def evaluate_cmd(
     if csv_file is not None:
         ev.joined.to_csv(csv_file, index=False)
         click.echo(f"wrote {csv_file}")
+    if metrics_file is not None:
+        _metrics_frame(ev, opts.divergence, side_by_side).to_csv(metrics_file, index=False)
+        click.echo(f"wrote {metrics_file}")
+
+
+def _metrics_frame(ev: Evaluation, divergence: str, side_by_side: pd.DataFrame | None) -> pd.DataFrame:
+    """The metrics as one table: all scans, each angle bin, and each divergence when compared."""
+    import pandas as pd  # noqa: PLC0415
+
+    cols = ["n_evaluated", "n_correct", "agreement", "ci_low", "ci_high"]
+    overall = {
+        "scope": "all scans",
+        "divergence": divergence,
+        "low_deg": math.nan,
+        "high_deg": math.nan,
+        "n_evaluated": ev.n_evaluated,
+        "n_correct": ev.n_correct,
+        "agreement": ev.agreement,
+        "ci_low": ev.ci_low,
+        "ci_high": ev.ci_high,
+        "spearman": ev.spearman,
+    }
+    bins = ev.by_angle.rename(columns={"bin": "scope"}).assign(divergence=divergence, spearman=math.nan)
+    parts = [pd.DataFrame([overall]), bins]
+    if side_by_side is not None:
+        others = side_by_side[side_by_side["name"] != divergence]
+        parts.append(
+            others.rename(columns={"name": "divergence"})[["divergence", *cols, "spearman"]].assign(
+                scope="all scans", low_deg=math.nan, high_deg=math.nan
+            )
+        )
+    order = ["scope", "divergence", "low_deg", "high_deg", *cols, "spearman"]
+    return pd.concat(parts, ignore_index=True)[order]
 
 
 # -- plot -------------------------------------------------------------------------------------

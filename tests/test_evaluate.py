@@ -418,7 +418,9 @@ def test_evaluate_command(campaign: Campaign, tmp_path: Path) -> None:
     assert set(frame["reason"]) == {"evaluated", "dead_band"}
 
 
-def test_evaluate_command_compares_divergences(campaign: Campaign) -> None:
+def test_evaluate_command_compares_divergences(campaign: Campaign, tmp_path: Path) -> None:
+    metrics = tmp_path / "metrics.csv"
+    summary = tmp_path / "metrics.json"
     out = run_cli(
         "evaluate",
         str(campaign.surveys[0]),
@@ -429,9 +431,24 @@ def test_evaluate_command_compares_divergences(campaign: Campaign) -> None:
         "--half-angle",
         "30",
         "--compare",
+        "--metrics-csv",
+        str(metrics),
+        "--json",
+        str(summary),
     )
     for name in ("kl", "symmetric_kl", "js", "hellinger", "chi2"):
         assert any(line.strip().startswith(name) for line in out.splitlines()), out
+    table = pd.read_csv(metrics)
+    data = json.loads(summary.read_text())
+    first = table.iloc[0]
+    assert (first["scope"], first["divergence"]) == ("all scans", "kl")
+    assert (first["n_evaluated"], first["n_correct"]) == (data["n_evaluated"], data["n_correct"])
+    assert first["ci_low"] == pytest.approx(data["ci_low"])
+    bins = table[table["divergence"].eq("kl") & table["scope"].ne("all scans")]
+    assert bins["n_evaluated"].sum() == data["n_evaluated"]
+    assert sorted(table.loc[table["scope"].eq("all scans"), "divergence"]) == sorted(
+        ["kl", "symmetric_kl", "js", "hellinger", "chi2"]
+    )
 
 
 def test_evaluate_command_errors_are_one_line(campaign: Campaign, tmp_path: Path) -> None:
