@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sonarlab.criterion import kl_divergence
 from sonarlab.errors import ConfigError
 from sonarlab.sim import theory
 
@@ -116,3 +117,11 @@ def test_the_eps_figure_can_be_drawn_against_the_weight() -> None:
     assert xs.min() > 0.0 and xs.max() < 0.8  # weights of r = 0.2 and 0.4: (0, 0.4) and (0, 0.8)
     with pytest.raises(ConfigError, match="against must be 'offset' or 'weight', got 'd'"):
         theory.figure_eps(against="d")  # type: ignore[arg-type]
+
+
+def test_the_curves_use_the_criterions_divergence() -> None:
+    p1, p2 = np.array([0.5, 0.3, 0.2]), np.array([0.1, 0.2, 0.7])
+    w = np.array([0.0, 0.25, 0.9])
+    v = w[:, None] * p1 + (1 - w[:, None]) * p2
+    assert theory.kl is kl_divergence
+    np.testing.assert_array_equal(theory.divergence_along_mixture(w, p1, p2), kl_divergence(v, p1))

@@ -7,7 +7,8 @@ scan, ``w- = 2r - w+`` and ``w+`` ranges over ``[max(2r - 1, 0), min(2r, 1)]``. 
 ``w+`` to the lateral offset ``d`` and the altitude ``h`` by ``tan(Theta w+) = d / h +
 tan(Theta r)``, so that (chain rule) ``d eps / d d = (d eps / d w+) cos^2(Theta w+) / (Theta h)``.
 
-This module evaluates these curves and their first and second derivatives in closed form:
+The divergence is the criterion's own, :func:`sonarlab.criterion.kl_divergence` (re-exported
+here as ``kl``). This module evaluates these curves and their first and second derivatives in closed form:
 
 - ``dD/dw = sum_i (p1_i - p2_i) ln(v_i / p1_i)`` (eq. 8; the paper's extra ``+ (p1_i - p2_i)``
   sums to zero),
@@ -29,6 +30,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 import numpy.typing as npt
 
+from sonarlab.criterion import kl_divergence as kl
 from sonarlab.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -75,14 +77,6 @@ def random_simplex(rng: np.random.Generator, n_symbols: int) -> FloatArray:
     p = rng.dirichlet(np.ones(n_symbols))
     p = np.maximum(p, 1e-12)
     return np.asarray(p / p.sum(), dtype=np.float64)
-
-
-def kl(v: npt.ArrayLike, p: npt.ArrayLike) -> FloatArray:
-    """``D(v || p) = sum v ln(v / p)`` in nats over the last axis (``0 ln 0 = 0``)."""
-    va, pa = np.asarray(v, dtype=np.float64), np.asarray(p, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        terms = np.where(va > 0, va * np.log(va / pa), 0.0)
-    return np.asarray(terms.sum(axis=-1), dtype=np.float64)
 
 
 def _mix(w: npt.ArrayLike, p1: FloatArray, p2: FloatArray) -> FloatArray:
