@@ -76,6 +76,19 @@ def test_bad_rows_are_reported_with_their_lines(tmp_path: Path) -> None:
     assert "skipped" in out and "bad.csv:4" in out
 
 
+def test_the_readme_csv_example_imports(tmp_path: Path) -> None:
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    section = readme.split("### `sonarlab label`", 1)[1].split("\n### ", 1)[0]
+    example = next(block for block in section.split("```")[1::2] if block.startswith("\nscan_index,"))
+    marks = tmp_path / "example.csv"
+    marks.write_text(example.lstrip("\n"))
+    store = str(tmp_path / "labels.db")
+    out = run("label", "import", str(marks), "--log", str(DEMO), "--store", store)
+    assert "imported 3 of 3 rows" in out
+    with LabelStore(store) as opened:
+        assert list(opened.labels(None)["kind"]) == ["pipe_angle", "absent", "pipe_angle"]
+
+
 def test_annotate_needs_a_window(tmp_path: Path) -> None:
     out = run("label", "annotate", str(DEMO), "--store", str(tmp_path / "labels.db"), ok=False)
     assert "cannot open a window" in out
