@@ -65,6 +65,27 @@ def _joined(data: Evaluation | pd.DataFrame) -> pd.DataFrame:
     return frame
 
 
+def _plot_misses(ax: Axes, x: np.ndarray[Any, Any], eps: np.ndarray[Any, Any]) -> None:
+    """The wrong signs as red ``+``, one marker per miss (the paper's Fig. 16 style)."""
+    ax.plot(
+        x,
+        eps,
+        linestyle="none",
+        marker="+",
+        markersize=10,
+        markeredgewidth=1.8,
+        color="tab:red",
+        label=f"wrong sign ({len(x)})",
+    )
+
+
+def _mid_s(scans: pd.DataFrame, t0_ns: int) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """Mid-times of the scans (rows with ``t_start_ns``, ``t_end_ns``) in seconds since ``t0_ns``."""
+    start = scans["t_start_ns"].to_numpy(np.int64) - t0_ns
+    end = scans["t_end_ns"].to_numpy(np.int64) - t0_ns
+    return np.asarray((start + end) / 2e9, dtype=np.float64)
+
+
 def eps_angle(
     data: Evaluation | pd.DataFrame,
     *,
@@ -111,16 +132,7 @@ def eps_angle(
         color="tab:blue",
         label=f"correct sign ({int(good.sum())})",
     )
-    ax.plot(
-        deg[bad],
-        eps[bad],
-        linestyle="none",
-        marker="+",
-        markersize=10,
-        markeredgewidth=1.8,
-        color="tab:red",
-        label=f"wrong sign ({int(bad.sum())})",
-    )
+    _plot_misses(ax, deg[bad], eps[bad])
     if other.any():
         ax.plot(
             deg[other],
@@ -174,7 +186,7 @@ def series(
     from sonarlab.evaluate import evaluate  # noqa: PLC0415
 
     t0 = int(results["t_start_ns"].min()) if len(results) else 0
-    mid = (results["t_start_ns"].to_numpy(np.int64) - t0 + results["t_end_ns"].to_numpy(np.int64) - t0) / 2e9
+    mid = _mid_s(results, t0)
     eps = results["eps"].to_numpy(np.float64)
     fig = Figure(figsize=figsize, layout="constrained")
     if labels is None:
@@ -197,18 +209,7 @@ def series(
     ax_eps.grid(True, alpha=0.3)
     if ax_lab is not None and labels is not None:
         ev = evaluate(results, labels, **evaluate_options)
-        miss = ev.misses
-        m_mid = (miss["t_start_ns"].to_numpy(np.int64) - t0 + miss["t_end_ns"].to_numpy(np.int64) - t0) / 2e9
-        ax_eps.plot(
-            m_mid,
-            miss["eps"].to_numpy(np.float64),
-            linestyle="none",
-            marker="+",
-            markersize=10,
-            markeredgewidth=1.8,
-            color="tab:red",
-            label=f"wrong sign ({len(miss)})",
-        )
+        _plot_misses(ax_eps, _mid_s(ev.misses, t0), ev.misses["eps"].to_numpy(np.float64))
         lab = labels if ev.label_set is None else labels[labels["label_set"] == ev.label_set]
         t_lab = (lab["t_ns"].to_numpy(np.int64) - t0) / 1e9
         kind = lab["kind"].to_numpy(object)
