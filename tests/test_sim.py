@@ -504,6 +504,11 @@ def test_unknown_parameter_lists_the_valid_keys() -> None:
         ("kp", "fast", r"kp must be a number"),
         ("controller_sign", 0, r"controller_sign must be \+1 or -1"),
         ("duration_s", 0.5, r"fewer than two sweeps"),
+        (
+            "duration_s",
+            0.5,
+            r"duration_s=0\.5 gives 10 pings, fewer than two sweeps; use duration_s >= 4\.05",
+        ),
         ("duration_s", math.inf, r"duration_s must be finite \(length of the run, s\), got inf"),
         ("n_samples", math.inf, r"n_samples must be finite"),
         ("slope_azimuth_deg", -math.inf, r"slope_azimuth_deg must be finite"),

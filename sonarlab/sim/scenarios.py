@@ -682,18 +682,29 @@ def simulate(scenario: str, seed: int = 0, *, progress: bool = False, **params: 
             f"the sector holds only {sonar.steps_per_sweep} head steps",
             hint="widen half_angle_deg or shorten step_deg (at least 4 steps per sweep)",
         )
-    n_pings = round(p["duration_s"] * sonar.ping_rate_hz)
-    if n_pings < 2 * sonar.steps_per_sweep + 1:
-        raise ConfigError(
-            f"duration_s={p['duration_s']:g} gives {n_pings} pings, fewer than two sweeps",
-            hint=f"use duration_s >= {(2 * sonar.steps_per_sweep + 1) / sonar.ping_rate_hz:g}",
-        )
+    n_pings = _n_pings(p, "duration_s", sonar)
     seq = np.random.SeedSequence(seed)
     run_seq, fit_seq = seq.spawn(2)
     rng = np.random.default_rng(run_seq)
     if p["closed_loop"]:
         return _closed_loop(chosen.name, seed, p, scene, sonar, n_pings, rng, fit_seq, progress)
     return _open_loop(chosen.name, seed, p, scene, sonar, n_pings, rng)
+
+
+def _n_pings(p: Mapping[str, Any], key: str, sonar: SonarConfig, what: str = "") -> int:
+    """The pings in ``p[key]`` seconds, at least two sweeps' worth.
+
+    Raises:
+        ConfigError: fewer than two sweeps, saying the shortest duration that will do.
+    """
+    n = round(p[key] * sonar.ping_rate_hz)
+    least = 2 * sonar.steps_per_sweep + 1
+    if n < least:
+        raise ConfigError(
+            f"{key}={p[key]:g} gives {n} pings{what}, fewer than two sweeps",
+            hint=f"use {key} >= {least / sonar.ping_rate_hz:g}",
+        )
+    return int(n)
 
 
 def _open_loop(
@@ -797,13 +808,7 @@ def _fit_model(p: Mapping[str, Any], fit_seq: np.random.SeedSequence) -> BottomM
     )
     scene = _scene(q)
     sonar = _sonar(q)
-    n = round(q["duration_s"] * sonar.ping_rate_hz)
-    if n < 2 * sonar.steps_per_sweep + 1:
-        raise ConfigError(
-            f"fit_duration_s={q['duration_s']:g} gives {n} pings for the bottom-only pass, fewer than "
-            "two sweeps",
-            hint=f"use fit_duration_s >= {(2 * sonar.steps_per_sweep + 1) / sonar.ping_rate_hz:g}",
-        )
+    n = _n_pings(p, "fit_duration_s", sonar, " for the bottom-only pass")
     run = _open_loop("bottom-only", 0, q, scene, sonar, n, np.random.default_rng(fit_seq))
     return BottomModel.fit(assemble_scans(iter([run.pings])), n_symbols=q["n_symbols"])
 
