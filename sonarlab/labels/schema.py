@@ -29,6 +29,7 @@ __all__ = [
     "Migration",
     "check_readable",
     "migrate",
+    "now_iso",
     "schema_version",
 ]
 
@@ -160,8 +161,18 @@ CREATE TABLE IF NOT EXISTS schema_migrations (
 """
 
 
-def _now() -> str:
+def now_iso() -> str:
+    """The current UTC time in ISO 8601 with microseconds and a ``Z``."""
     return datetime.now(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def _newer_schema(current: int, path: str) -> LabelStoreError:
+    return LabelStoreError(
+        f"the label store has schema version {current}, newer than this sonarlab's "
+        f"{SCHEMA_VERSION} (sonarlab {__version__})",
+        path=path,
+        hint="upgrade sonarlab to open it; the store was left untouched",
+    )
 
 
 def schema_version(conn: sqlite3.Connection) -> int:
@@ -193,12 +204,7 @@ def check_readable(conn: sqlite3.Connection, path: str) -> int:
             hint="give --store (--labels) an existing label store",
         )
     if current > SCHEMA_VERSION:
-        raise LabelStoreError(
-            f"the label store has schema version {current}, newer than this sonarlab's "
-            f"{SCHEMA_VERSION} (sonarlab {__version__})",
-            path=path,
-            hint="upgrade sonarlab to open it; the store was left untouched",
-        )
+        raise _newer_schema(current, path)
     return current
 
 
@@ -236,12 +242,7 @@ def migrate(conn: sqlite3.Connection, path: str, *, upto: int = SCHEMA_VERSION) 
         elif app != APPLICATION_ID:
             raise LabelStoreError("the database is not a sonarlab label store", path=path)
         if current > SCHEMA_VERSION:
-            raise LabelStoreError(
-                f"the label store has schema version {current}, newer than this sonarlab's "
-                f"{SCHEMA_VERSION} (sonarlab {__version__})",
-                path=path,
-                hint="upgrade sonarlab to open it; the store was left untouched",
-            )
+            raise _newer_schema(current, path)
         if current < upto:
             conn.execute(_MIGRATIONS_TABLE)
             conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
@@ -252,7 +253,7 @@ def migrate(conn: sqlite3.Connection, path: str, *, upto: int = SCHEMA_VERSION) 
                     conn.execute(
                         "INSERT INTO schema_migrations (version, name, applied_at, sonarlab_version) "
                         "VALUES (?, ?, ?, ?)",
-                        (step.version, step.name, _now(), __version__),
+                        (step.version, step.name, now_iso(), __version__),
                     )
             current = upto
         conn.execute("COMMIT")

@@ -35,7 +35,6 @@ import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, fields
-from datetime import UTC, datetime
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Final, Literal, Self, SupportsIndex, get_args
@@ -44,7 +43,7 @@ import numpy as np
 
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
-from sonarlab.labels.schema import check_readable, migrate
+from sonarlab.labels.schema import check_readable, migrate, now_iso
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -119,11 +118,6 @@ _EXACT_FLOAT_INT: Final = 2**53
 def default_annotator() -> str:
     """The annotator name used when none is given: ``$USER`` (or ``$USERNAME``), else ``unknown``."""
     return os.environ.get("USER") or os.environ.get("USERNAME") or "unknown"
-
-
-def now_iso() -> str:
-    """The current UTC time in ISO 8601 with microseconds and a ``Z``."""
-    return datetime.now(UTC).isoformat(timespec="microseconds").replace("+00:00", "Z")
 
 
 def side_of(angle_rad: float) -> Side:

@@ -40,8 +40,8 @@ import numpy as np
 
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
-from sonarlab.labels.schema import SCHEMA_VERSION
-from sonarlab.labels.store import HISTORY_COLUMNS, LabelStore, Revision, check_revision, now_iso
+from sonarlab.labels.schema import SCHEMA_VERSION, now_iso
+from sonarlab.labels.store import HISTORY_COLUMNS, LabelStore, Revision, check_revision
 
 if TYPE_CHECKING:
     from sonarlab.io.base import Log
