@@ -546,6 +546,16 @@ def test_simulate_accepts_numpy_integer_seeds() -> None:
     np.testing.assert_array_equal(a.pings.intensities, b.pings.intensities)
 
 
+def test_simulate_accepts_numpy_numbers_as_parameters() -> None:
+    a = simulate("survey", 3, duration_s=np.float64(10.0), n_samples=np.int64(100), burial=np.float32(0.25))
+    b = simulate("survey", 3, duration_s=10.0, n_samples=100, burial=0.25)
+    assert a.params["n_samples"] == 100 and type(a.params["n_samples"]) is int
+    assert type(a.params["burial"]) is float
+    np.testing.assert_array_equal(a.pings.intensities, b.pings.intensities)
+    with pytest.raises(ConfigError, match=r"n_samples must be a whole number, got np\.float64\(2\.5\)"):
+        simulate("survey", n_samples=np.float64(2.5))
+
+
 def test_a_right_angle_turn_must_be_on_the_pipe() -> None:
     with pytest.raises(ConfigError, match=r"turn_at_m=-10 is not on the pipe.* x = -5 m"):
         simulate("survey", pipe_path="right-angle", turn_at_m=-10.0, duration_s=10.0)

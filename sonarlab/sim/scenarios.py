@@ -96,7 +96,8 @@ class Parameter:
                     f"parameter {self.name} must be one of {', '.join(self.choices)}, got {value!r}"
                 )
             return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        # numbers.Real: NumPy scalars too (a sweep over np.linspace), as the seed accepts them.
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
             raise ConfigError(f"parameter {self.name} must be a number ({self.help}), got {value!r}")
         if math.isnan(value):
             raise ConfigError(f"parameter {self.name} must be a number, got NaN")
