@@ -17,7 +17,8 @@ from typing import TYPE_CHECKING, Any, TypeVar
 import click
 
 from sonarlab.cli import _log_options, _open, main
-from sonarlab.io.base import file_sha256
+from sonarlab.criterion import DIVERGENCES
+from sonarlab.io import file_sha256
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -172,7 +173,7 @@ def _options_with(model: BottomModel, divergence: str | None) -> CriterionOption
     return model.options if divergence is None else replace(model.options, divergence=divergence)  # type: ignore[arg-type]
 
 
-_DIVERGENCE_CHOICE = click.Choice(["kl", "symmetric_kl", "js", "hellinger", "chi2"])
+_DIVERGENCE_CHOICE = click.Choice(DIVERGENCES)
 
 
 def _percent(value: float) -> str:
@@ -273,8 +274,6 @@ def evaluate_cmd(
     side_by_side = None
     if compare:
         from dataclasses import replace  # noqa: PLC0415
-
-        from sonarlab.criterion import DIVERGENCES  # noqa: PLC0415
 
         runs: dict[str, pd.DataFrame] = {opts.divergence: results}
         for d in DIVERGENCES:
