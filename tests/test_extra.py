@@ -85,3 +85,44 @@ def test_convert_carries_the_streams_along(tmp_path: Path) -> None:
     for name in ("copy.bag", "copy.csv", "copy2"):
         convert(sl.open_log(src), tmp_path / name)
         assert read_extra(tmp_path / name, "/sonarlab/truth") == [(t, dict(r)) for t, r in TRUTH]
+
+
+@pytest.mark.parametrize("name", ["cut.mcap", "cut.bag"])
+def test_a_cut_log_still_converts_with_what_its_streams_kept(tmp_path: Path, name: str) -> None:
+    src = tmp_path / name
+    write_pings(src, [make_batch(200, 8, unit="rad")], extra={"/sonarlab/truth": TRUTH})
+    data = src.read_bytes()
+    src.write_bytes(data[: len(data) * 7 // 10])
+    with pytest.warns(sl.DataWarning, match=r"cut\.(mcap|bag): the (file|bag) is damaged"):
+        streams = sl.io.extra.read_all(src)
+    kept = streams.get("/sonarlab/truth", [])
+    assert kept == [(t, dict(r)) for t, r in TRUTH][: len(kept)]  # what is kept is a true prefix
+    out = tmp_path / "copy.csv"
+    log = sl.open_log(src)
+    with pytest.warns(sl.DataWarning):
+        salvaged = log.info().n_pings
+    with pytest.warns(sl.DataWarning):
+        n = convert(log, out)
+    assert n == salvaged > 0  # every ping its reader salvages
+    assert sl.io.extra.read_all(out) == streams
+
+
+def test_a_bag_string_topic_of_another_program_is_no_extra_stream(tmp_path: Path) -> None:
+    import sqlite3
+
+    from rosbags.typesys import Stores, get_typestore
+
+    out = tmp_path / "run2"
+    write_pings(out, [make_batch(4, 4, unit="rad")], extra={"/sonarlab/truth": TRUTH, "/chatter": TRACK})
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    string = store.types["std_msgs/msg/String"]
+    text = bytes(store.serialize_cdr(string(data="hello, not JSON"), "std_msgs/msg/String"))
+    (db,) = out.glob("*.db3")
+    with sqlite3.connect(db) as con:
+        con.execute(
+            "UPDATE messages SET data = ? WHERE topic_id = (SELECT id FROM topics WHERE name = '/chatter')",
+            (text,),
+        )
+    con.close()
+    assert extra_topics(out) == ["/sonarlab/truth"]
+    assert read_extra(out, "/sonarlab/truth") == [(t, dict(r)) for t, r in TRUTH]

@@ -10,18 +10,23 @@ track (``/sonarlab/track``), for example. Where they live depends on the contain
   one ``{"topic": ..., "t_ns": ..., "data": {...}}`` object per line (a table of pings has no
   place for records of another shape).
 
-:func:`read_extra` reads a stream back from any of them.
+:func:`read_extra` reads a stream back from any of them. A ``String`` topic of a bag whose text
+is not JSON belongs to another program and is no extra stream. A damaged log gives the records
+read before the damage, with a :class:`~sonarlab.DataWarning`, never an error: its pings' reader
+salvages what it can, and :func:`sonarlab.convert` copies both.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import struct
+import warnings
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-from sonarlab.errors import ConfigError, LogFormatError
+from sonarlab.errors import ConfigError, DataWarning, LogFormatError
 
 __all__ = ["Extra", "extra_topics", "read_all", "read_extra", "sidecar_path", "write_sidecar"]
 
@@ -111,27 +116,44 @@ def _read_sidecar(path: Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
 
 
 def _read_bag(path: Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
-    from rosbags.highlevel import AnyReader  # noqa: PLC0415 - rosbags loads only for bags
+    from rosbags.highlevel import AnyReader, AnyReaderError  # noqa: PLC0415 - rosbags loads only for bags
+    from rosbags.rosbag1 import ReaderError as Ros1ReaderError  # noqa: PLC0415
+    from rosbags.rosbag2 import ReaderError as Ros2ReaderError  # noqa: PLC0415
+    from rosbags.serde import SerdeError  # noqa: PLC0415
 
     from sonarlab.io.rosbag import METADATA_TOPIC  # noqa: PLC0415
 
     out: dict[str, list[tuple[int, dict[str, Any]]]] = {}
-    with AnyReader([path]) as reader:
-        conns = [
-            c for c in reader.connections if c.msgtype == "std_msgs/msg/String" and c.topic != METADATA_TOPIC
-        ]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            decoded: Any = reader.deserialize(raw, conn.msgtype)
-            text = str(decoded.data)
-            try:
-                data = json.loads(text)
-            except ValueError as err:
-                msg = f"a message on {conn.topic!r} at log time {t_ns} is not JSON ({err})"
-                raise LogFormatError(
-                    msg, path=path, hint="the topic is not one of sonarlab's streams"
-                ) from err
-            if isinstance(data, dict):
-                out.setdefault(conn.topic, []).append((int(t_ns), data))
+    foreign: set[str] = set()
+    try:
+        with AnyReader([path]) as reader:
+            conns = [
+                c
+                for c in reader.connections
+                if c.msgtype == "std_msgs/msg/String" and c.topic != METADATA_TOPIC
+            ]
+            for conn, t_ns, raw in reader.messages(connections=conns):
+                if conn.topic in foreign:
+                    continue
+                decoded: Any = reader.deserialize(raw, conn.msgtype)
+                try:
+                    data = json.loads(str(decoded.data))
+                except ValueError:
+                    # Text that is not JSON: a String topic of another program, not one of ours.
+                    foreign.add(conn.topic)
+                    out.pop(conn.topic, None)
+                    continue
+                if isinstance(data, dict):
+                    out.setdefault(conn.topic, []).append((int(t_ns), data))
+    except (AnyReaderError, Ros1ReaderError, Ros2ReaderError, SerdeError, struct.error) as err:
+        # The pings' reader salvages what it can of a damaged bag; the streams beside them must
+        # not make that fail (sonarlab.convert reads both).
+        warnings.warn(
+            f"{path}: the bag is damaged ({err}); of its extra streams only the "
+            f"{sum(map(len, out.values()))} records read before the damage are kept",
+            DataWarning,
+            stacklevel=3,
+        )
     return out
 
 
@@ -167,7 +189,7 @@ def read_extra(path: str | Path, topic: str) -> list[tuple[int, dict[str, Any]]]
 
     Raises:
         ConfigError: the log has no such stream (the message lists those it has).
-        LogFormatError: a record is not JSON.
+        LogFormatError: a record of an MCAP ``json`` channel or of a sidecar is not a JSON object.
     """
     streams = read_all(path)
     if topic not in streams:

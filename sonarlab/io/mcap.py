@@ -65,6 +65,7 @@ import functools
 import itertools
 import json
 import struct
+import warnings
 import zlib
 from collections import deque
 from collections.abc import Iterable, Iterator
@@ -78,7 +79,7 @@ import numpy.typing as npt
 from tqdm import tqdm
 
 from sonarlab._version import __version__
-from sonarlab.errors import ConfigError, LogFormatError, SonarlabError, UnsupportedMessageError
+from sonarlab.errors import ConfigError, DataWarning, LogFormatError, SonarlabError, UnsupportedMessageError
 from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
 from sonarlab.io.extra import Extra, check_topics, dumps
 from sonarlab.io.messages import (
@@ -1449,29 +1450,68 @@ def write_mcap(
 def read_json_channels(path: str | Path) -> dict[str, list[tuple[int, dict[str, Any]]]]:
     """Every ``json`` channel of an MCAP file (as :func:`write_mcap`'s ``extra`` writes them).
 
+    A damaged file (cut short, a corrupt record) gives the records before the damage, and a
+    :class:`~sonarlab.DataWarning` says so: what a reader of the pings salvages is not lost to
+    the streams beside them (:func:`sonarlab.convert` copies both).
+
     Returns:
         ``{topic: [(log time in ns, record), ...]}``, each list in log-time order.
 
     Raises:
         LogFormatError: a record is not a JSON object.
     """
+    from mcap.exceptions import McapError  # noqa: PLC0415
     from mcap.reader import make_reader  # noqa: PLC0415
+    from mcap.records import Channel, Message  # noqa: PLC0415
+    from mcap.stream_reader import StreamReader  # noqa: PLC0415
 
+    # What the mcap library raises on damaged bytes: its own errors, a short struct, a codec's.
+    damaged = (McapError, EOFError, struct.error, ValueError, RuntimeError)
     out: dict[str, list[tuple[int, dict[str, Any]]]] = {}
     with Path(path).open("rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
-            if channel.message_encoding != "json":
-                continue
-            try:
-                record = json.loads(message.data)
-            except ValueError as err:
-                msg = f"a record on {channel.topic!r} at log time {message.log_time} is not JSON ({err})"
-                raise LogFormatError(msg, path=path, hint="the channel is damaged") from err
-            if not isinstance(record, dict):
-                msg = f"a record on {channel.topic!r} at log time {message.log_time} is no JSON object"
-                raise LogFormatError(msg, path=path, hint="the channel is not one of sonarlab's streams")
-            out.setdefault(channel.topic, []).append((int(message.log_time), record))
+        try:
+            for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+                if channel.message_encoding == "json":
+                    _add_json_record(out, path, channel.topic, message.log_time, message.data)
+        except damaged:
+            pass
+        else:
+            return out
+        # The index or a chunk is damaged: read the records in file order up to the damage.
+        out = {}
+        f.seek(0)
+        json_topics: dict[int, str] = {}
+        try:
+            for record in StreamReader(f, record_size_limit=DEFAULT_RECORD_SIZE_LIMIT).records:
+                if isinstance(record, Channel) and record.message_encoding == "json":
+                    json_topics[record.id] = record.topic
+                elif isinstance(record, Message) and record.channel_id in json_topics:
+                    topic = json_topics[record.channel_id]
+                    _add_json_record(out, path, topic, record.log_time, record.data)
+        except damaged as err:
+            warnings.warn(
+                f"{path}: the file is damaged ({err}); its extra streams are read up to the damage "
+                f"({sum(map(len, out.values()))} records), those after it are lost",
+                DataWarning,
+                stacklevel=2,
+            )
+    for records in out.values():
+        records.sort(key=lambda r: r[0])
     return out
+
+
+def _add_json_record(
+    out: dict[str, list[tuple[int, dict[str, Any]]]], path: str | Path, topic: str, log_time: int, data: bytes
+) -> None:
+    try:
+        record = json.loads(data)
+    except ValueError as err:
+        msg = f"a record on {topic!r} at log time {log_time} is not JSON ({err})"
+        raise LogFormatError(msg, path=path, hint="the channel is damaged") from err
+    if not isinstance(record, dict):
+        msg = f"a record on {topic!r} at log time {log_time} is no JSON object"
+        raise LogFormatError(msg, path=path, hint="the channel is not one of sonarlab's streams")
+    out.setdefault(topic, []).append((int(log_time), record))
 
 
 def read_json_channel(path: str | Path, topic: str) -> list[tuple[int, dict[str, Any]]]:
