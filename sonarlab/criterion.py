@@ -88,6 +88,7 @@ __all__ = [
     "Status",
     "divergence",
     "empirical_distribution",
+    "half_counts",
     "kl_divergence",
 ]
 
@@ -193,6 +194,42 @@ def empirical_distribution(symbols: npt.ArrayLike, n_symbols: int) -> FloatArray
     if s.size == 0:
         return np.full(n_symbols, np.nan)
     return np.bincount(s, minlength=n_symbols).astype(np.float64) / s.size
+
+
+def half_counts(
+    angle_rad: npt.ArrayLike,
+    symbols: npt.ArrayLike,
+    lengths: npt.ArrayLike,
+    n_symbols: int,
+    axis_margin_rad: float = 0.0,
+) -> tuple[IntArray, IntArray]:
+    """Symbol counts of the positive and negative half of each of K scans laid end to end.
+
+    A ping is in the positive (starboard) half when ``angle_rad > axis_margin_rad``, in the
+    negative (port) half when ``angle_rad < -axis_margin_rad``, else in neither (module docstring);
+    its half's counts are the histogram of eq. 2 before normalizing. The one split of both
+    evaluation paths (scan by scan and a chunk of scans at once).
+
+    Args:
+        angle_rad: float[n], the pings' angles in radians (scan convention), scan after scan.
+        symbols: int[n], their symbols in ``[0, n_symbols)``.
+        lengths: int[K], pings per scan (summing to n).
+        n_symbols: ``L``.
+        axis_margin_rad: ``CriterionOptions.axis_margin_rad`` (>= 0, radians).
+
+    Returns:
+        ``(c_pos, c_neg)``, int64[K, L] each.
+    """
+    a = np.asarray(angle_rad, dtype=np.float64)
+    x = np.asarray(symbols, dtype=np.int64)
+    n = np.asarray(lengths, dtype=np.int64)
+    k = n.shape[0]
+    m = axis_margin_rad
+    half = np.where(a > m, 0, np.where(a < -m, 1, 2))  # positive, negative, on the axis
+    row = np.repeat(np.arange(k, dtype=np.int64), n)
+    counts = np.bincount((row * 3 + half) * n_symbols + x, minlength=k * 3 * n_symbols)
+    counts = counts.reshape(k, 3, n_symbols).astype(np.int64, copy=False)
+    return counts[:, 0], counts[:, 1]
 
 
 # -- options and results ----------------------------------------------------------------------
@@ -691,12 +728,9 @@ class BottomModel:
     def _counts(
         self, pings: PingBatch, symbols: IntArray, opts: CriterionOptions
     ) -> tuple[IntArray, IntArray]:
-        a = pings.angle_rad
-        m = opts.axis_margin_rad
-        n = self.n_symbols
-        c_pos = np.bincount(symbols[a > m], minlength=n).astype(np.int64)
-        c_neg = np.bincount(symbols[a < -m], minlength=n).astype(np.int64)
-        return c_pos, c_neg
+        lengths = np.array([symbols.shape[0]], dtype=np.int64)
+        c_pos, c_neg = half_counts(pings.angle_rad, symbols, lengths, self.n_symbols, opts.axis_margin_rad)
+        return c_pos[0], c_neg[0]
 
     def evaluate_scan(self, scan: Scan, options: CriterionOptions | None = None) -> ScanResult:
         """The criterion eps (eq. 6) for one scan, vectorized over its pings.
@@ -730,8 +764,8 @@ class BottomModel:
         Args:
             scans: Scans in time order; consumed lazily.
             options: Evaluation options; None: the model's ``options``.
-            symbols_of: The symbols of a scan's pings when they were computed beforehand (replay
-                quantizes whole reader batches, which is cheaper than scan by scan); None:
+            symbols_of: The symbols of a scan's pings when they were computed beforehand (for
+                example per reader batch, which is cheaper than scan by scan); None:
                 :meth:`symbols` of the scan's pings. Adaptation changes p1 only, never symbols.
         """
         opts = self.options if options is None else options
@@ -740,14 +774,26 @@ class BottomModel:
             symbols = None if symbols_of is None else symbols_of(scan)
             result, c_pos, c_neg = model._evaluate(scan, opts, symbols)
             yield result
-            if opts.adapt_rate > 0 and math.isfinite(result.d_pos) and math.isfinite(result.d_neg):
-                if result.d_pos < result.d_neg:
-                    chosen = c_pos
-                elif result.d_neg < result.d_pos:
-                    chosen = c_neg
-                else:
-                    chosen = c_pos + c_neg
-                model = model.adapted(chosen / chosen.sum(), opts.adapt_rate)
+            if opts.adapt_rate > 0:
+                model = model._adapted_after(c_pos, c_neg, result.d_pos, result.d_neg, opts.adapt_rate)
+
+    def _adapted_after(
+        self, c_pos: IntArray, c_neg: IntArray, d_pos: float, d_neg: float, rate: float
+    ) -> BottomModel:
+        """The model after one scan under the adaptation rule of :meth:`evaluate_scans`.
+
+        Unchanged when either divergence is missing (NaN); else adapted towards the histogram of
+        the half with the smaller divergence (both halves pooled on a tie).
+        """
+        if not (math.isfinite(d_pos) and math.isfinite(d_neg)):
+            return self
+        if d_pos < d_neg:
+            chosen = c_pos
+        elif d_neg < d_pos:
+            chosen = c_neg
+        else:
+            chosen = c_pos + c_neg
+        return self.adapted(chosen / chosen.sum(), rate)
 
     def adapted(self, distribution: npt.ArrayLike, rate: float) -> BottomModel:
         """A copy with ``p1 <- (1 - rate) p1 + rate * distribution`` (exponential forgetting).
@@ -804,6 +850,47 @@ class BottomModel:
             ConfigError: the arrays' shapes do not match or the counts are not over ``L`` symbols.
         """
         opts = self.options if options is None else options
+        return self._score(*self._count_columns(c_pos, c_neg, scan_index, complete), opts)
+
+    def evaluate_counts_adapting(
+        self,
+        c_pos: npt.ArrayLike,
+        c_neg: npt.ArrayLike,
+        *,
+        scan_index: npt.ArrayLike,
+        complete: npt.ArrayLike,
+        options: CriterionOptions | None = None,
+    ) -> tuple[CountEvaluation, BottomModel]:
+        """:meth:`evaluate_counts`, then p1 adapted as :meth:`evaluate_scans` adapts it.
+
+        With ``options.adapt_rate = 0`` this is ``(evaluate_counts(...), self)``. Otherwise the
+        rows are evaluated in order, p1 adapted after each (exponential forgetting, see
+        :meth:`evaluate_scans`): row ``k`` is scored with the p1 left by rows ``0 .. k-1``.
+
+        Args and raises: as for :meth:`evaluate_counts`.
+
+        Returns:
+            The columns of the K results, and the model after the last row (pass it the next
+            chunk of the same log's scans to go on adapting).
+        """
+        opts = self.options if options is None else options
+        pos, neg, index, done = self._count_columns(c_pos, c_neg, scan_index, complete)
+        if opts.adapt_rate == 0 or index.shape[0] == 0:
+            return self._score(pos, neg, index, done, opts), self
+        model = self
+        rows: list[CountEvaluation] = []
+        for r in range(index.shape[0]):
+            row = model._score(pos[r : r + 1], neg[r : r + 1], index[r : r + 1], done[r : r + 1], opts)
+            rows.append(row)
+            d_pos, d_neg = float(row.d_pos[0]), float(row.d_neg[0])
+            model = model._adapted_after(pos[r], neg[r], d_pos, d_neg, opts.adapt_rate)
+        columns = {f.name: np.concatenate([getattr(r, f.name) for r in rows]) for f in fields(rows[0])}
+        return CountEvaluation(**columns), model
+
+    def _count_columns(
+        self, c_pos: npt.ArrayLike, c_neg: npt.ArrayLike, scan_index: npt.ArrayLike, complete: npt.ArrayLike
+    ) -> tuple[IntArray, IntArray, IntArray, BoolArray]:
+        """The arguments of :meth:`evaluate_counts` as arrays, their shapes checked (ConfigError)."""
         pos = np.asarray(c_pos, dtype=np.int64)
         neg = np.asarray(c_neg, dtype=np.int64)
         index = np.asarray(scan_index, dtype=np.int64)
@@ -812,9 +899,10 @@ class BottomModel:
         if pos.shape != (k, self.n_symbols) or neg.shape != pos.shape or done.shape != (k,):
             raise ConfigError(
                 f"evaluate_counts needs counts of shape ({k}, {self.n_symbols}) for {k} scans, got "
-                f"{pos.shape} and {neg.shape} with {done.shape[0]} completeness flags"
+                f"{pos.shape} and {neg.shape} with {done.shape[0]} completeness flags",
+                hint="pass one row of L counts per half and one scan index and completeness flag per scan",
             )
-        return self._score(pos, neg, index, done, opts)
+        return pos, neg, index, done
 
     def _score(
         self, c_pos: IntArray, c_neg: IntArray, index: IntArray, complete: BoolArray, opts: CriterionOptions

@@ -29,6 +29,7 @@ from sonarlab.criterion import (
     ScanResult,
     divergence,
     empirical_distribution,
+    half_counts,
     kl_divergence,
 )
 from sonarlab.errors import ConfigError, ModelError
@@ -485,6 +486,57 @@ def test_adaptation_rule(model: BottomModel) -> None:
     assert (expected.p1 > 0).all()
     assert second == expected.evaluate_scan(scans[1])
     assert first == model.evaluate_scan(scans[0])
+
+
+def count_rows(model: BottomModel, scans: list[Scan], options: CriterionOptions) -> dict[str, Any]:
+    counts = [model.counts_of(s, options) for s in scans]
+    return {
+        "c_pos": np.array([c[0] for c in counts]),
+        "c_neg": np.array([c[1] for c in counts]),
+        "scan_index": [s.index for s in scans],
+        "complete": [s.complete for s in scans],
+        "options": options,
+    }
+
+
+def test_half_counts_split_at_the_axis_margin() -> None:
+    angle = [0.3, -0.3, 0.0, 0.05, -0.05, 0.2, -0.2]
+    symbols = [1, 2, 0, 3, 3, 0, 1]
+    c_pos, c_neg = half_counts(angle, symbols, [5, 2], 4, axis_margin_rad=0.1)
+    assert c_pos.tolist() == [[0, 1, 0, 0], [1, 0, 0, 0]]  # 0.05 and -0.05 lie within the margin
+    assert c_neg.tolist() == [[0, 0, 1, 0], [0, 1, 0, 0]]
+    c_pos, c_neg = half_counts(angle, symbols, [7], 4)
+    assert c_pos.tolist() == [[1, 1, 0, 1]]  # only the ping exactly on the axis is in neither half
+    assert c_neg.tolist() == [[0, 1, 1, 1]]
+    assert c_pos.dtype == np.int64
+
+
+@pytest.mark.parametrize("rate", [0.0, 0.1])
+def test_evaluating_counts_equals_evaluating_scans(model: BottomModel, rate: float) -> None:
+    scans = scans_of(sector_log([0.4, -0.3, 0.4, 0.1], seed=18))
+    options = CriterionOptions(adapt_rate=rate, bootstrap=20)
+    expected = list(model.evaluate_scans(scans, options))
+    scores, after = model.evaluate_counts_adapting(**count_rows(model, scans, options))
+    for k, result in enumerate(expected):
+        for name in ("n_pos", "n_neg", "d_pos", "d_neg", "eps", "status", "eps_low", "eps_high"):
+            assert getattr(scores, name)[k] == getattr(result, name), (k, name)
+    # Two chunks, the second evaluated with the model the first left, give the same numbers.
+    head, model_after_head = model.evaluate_counts_adapting(**count_rows(model, scans[:2], options))
+    tail, end = model_after_head.evaluate_counts_adapting(**count_rows(model, scans[2:], options))
+    assert np.array_equal(np.concatenate([head.eps, tail.eps]), scores.eps)
+    assert np.array_equal(end.p1, after.p1)
+    assert after.provenance.n_adaptations == (len(scans) if rate else 0)
+    if not rate:
+        plain = model.evaluate_counts(**count_rows(model, scans, options))
+        assert np.array_equal(plain.eps, scores.eps)
+
+
+def test_evaluate_counts_refuses_mismatched_shapes(model: BottomModel) -> None:
+    counts = np.zeros((2, model.n_symbols), np.int64)
+    with pytest.raises(ConfigError, match=r"counts of shape \(3, 8\) for 3 scans, got \(2, 8\)"):
+        model.evaluate_counts(counts, counts, scan_index=[0, 1, 2], complete=[True, True, True])
+    with pytest.raises(ConfigError, match=r"with 1 completeness flags.*one scan index and completeness"):
+        model.evaluate_counts_adapting(counts, counts, scan_index=[0, 1], complete=[True])
 
 
 def test_adaptation_follows_a_changed_seabed() -> None:
