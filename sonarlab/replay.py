@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 from tqdm import tqdm
 
-from sonarlab.criterion import BottomModel, CriterionOptions, ScanResult
+from sonarlab.criterion import BottomModel, CriterionOptions, ScanResult, half_counts
 from sonarlab.errors import ConfigError
 from sonarlab.io.base import Log
 from sonarlab.scans import ScanSpan, assemble_scans, scan_spans
@@ -139,34 +139,6 @@ def fit_bottom(
     return replace(model, provenance=provenance)
 
 
-class _SymbolStore:
-    """Symbols computed per reader batch (cheaper than per scan), found again by ping index."""
-
-    def __init__(self, model: BottomModel) -> None:
-        self.model = model
-        self.chunks: deque[tuple[int, npt.NDArray[np.int64]]] = deque()
-
-    def tag(self, batches: Iterable[PingBatch]) -> Iterator[PingBatch]:
-        k = 0
-        for batch in batches:
-            self.chunks.append((k, self.model.symbols(batch)))
-            yield replace(batch, ping_index=np.arange(k, k + len(batch), dtype=np.int64))
-            k += len(batch)
-
-    def symbols_of(self, scan: Scan) -> npt.NDArray[np.int64]:
-        index = scan.pings.ping_index
-        assert index is not None  # every batch passed through tag()
-        if not len(index):
-            return np.zeros(0, np.int64)
-        first = int(index.min())
-        # Scans come in stream order: what lies before this scan is never asked for again.
-        while len(self.chunks) > 1 and self.chunks[0][0] + len(self.chunks[0][1]) <= first:
-            self.chunks.popleft()
-        base = self.chunks[0][0]
-        held = np.concatenate([c for _, c in self.chunks]) if len(self.chunks) > 1 else self.chunks[0][1]
-        return held[index - base]
-
-
 class _PingStore:
     """The angle and symbol of each ping not yet evaluated, by position in the stream.
 
@@ -216,12 +188,7 @@ def _half_counts(
             [np.arange(s.first, s.last + 1, dtype=np.int64) if s.keep is None else s.keep for s in spans]
         )
     angles, symbols = store.take(positions)
-    m = opts.axis_margin_rad
-    half = np.where(angles > m, 0, np.where(angles < -m, 1, 2))  # positive, negative, on the axis
-    row = np.repeat(np.arange(len(spans), dtype=np.int64), lengths)
-    counts = np.bincount((row * 3 + half) * n_symbols + symbols, minlength=len(spans) * 3 * n_symbols)
-    counts = counts.reshape(len(spans), 3, n_symbols)
-    return counts[:, 0], counts[:, 1]
+    return half_counts(angles, symbols, lengths, n_symbols, opts.axis_margin_rad)
 
 
 def _chunks(spans: Iterable[ScanSpan], size: int, most_pings: int) -> Iterator[list[ScanSpan]]:
@@ -265,26 +232,28 @@ def replay(
         :data:`sonarlab.criterion.STATUSES`). ``attrs`` holds the log's SHA-256, the model's
         provenance and the divergence (``kl``, ...). The numbers are exactly those of
         ``model.evaluate_scans(assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad))``;
-        without adaptation, a log's scans are evaluated a chunk at a time
-        (:meth:`BottomModel.evaluate_counts`), their symbols computed per reader batch.
+        a log's scans are evaluated a chunk at a time from their half-scan counts
+        (:meth:`BottomModel.evaluate_counts_adapting`, which with adaptation goes through the
+        chunk scan by scan), their symbols computed per reader batch.
     """
     opts = model.options if options is None else options
     columns: dict[str, list[npt.NDArray[Any]]] = {name: [] for name in RESULT_COLUMNS}
     with tqdm(unit=" scans", desc="replay", disable=not progress, delay=1.0, leave=False) as bar:
-        if isinstance(log, Log) and opts.adapt_rate == 0:
+        if isinstance(log, Log):
             # The hash reads the whole file once more; hashlib lets other threads run meanwhile.
             pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sonarlab-sha256")
             digest = pool.submit(log.sha256)
             pool.shutdown(wait=False)
             store = _PingStore(model)
             spans = scan_spans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
+            current = model  # with adaptation, p1 as the scans so far have left it
             for chunk in _chunks(spans, _CHUNK_SCANS, _CHUNK_PINGS):
                 c_pos, c_neg = _half_counts(chunk, store, opts, model.n_symbols)
                 meta = {
                     name: np.array([getattr(s, attr) for s in chunk], dtype=_DTYPES[name])
                     for name, attr in _SPAN_FIELDS
                 }
-                scores = model.evaluate_counts(
+                scores, current = current.evaluate_counts_adapting(
                     c_pos, c_neg, scan_index=meta["scan_index"], complete=meta["complete"], options=opts
                 )
                 for name, values in meta.items():
@@ -294,18 +263,13 @@ def replay(
                 bar.update(len(chunk))
             source: str | None = digest.result()
         else:
-            if isinstance(log, Log):
-                tags = _SymbolStore(model)
-                scans: Iterable[Scan] = assemble_scans(tags.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
-                source, symbols_of = log.sha256(), tags.symbols_of
-            else:
-                scans, source, symbols_of = log, None, None
             rows: list[ScanResult] = []
-            for result in model.evaluate_scans(scans, opts, symbols_of=symbols_of):
+            for result in model.evaluate_scans(log, opts):
                 rows.append(result)
                 bar.update()
             for name in RESULT_COLUMNS:
                 columns[name].append(np.array([getattr(r, name) for r in rows], dtype=_DTYPES[name]))
+            source = None
     frame = _frame(columns)
     frame.attrs["log_sha256"] = source
     frame.attrs["model"] = model.provenance.to_dict()
