@@ -104,9 +104,10 @@ class Parameter:
         if math.isinf(value) and not self.allow_inf:
             raise ConfigError(f"parameter {self.name} must be finite ({self.help}), got {value!r}")
         if kind is int:
-            if float(value) != int(value):
+            whole = math.trunc(value)  # int(value) for every Real, NumPy's included
+            if float(value) != whole:
                 raise ConfigError(f"parameter {self.name} must be a whole number, got {value!r}")
-            number: float | int = int(value)
+            number: float | int = whole
         else:
             number = float(value)
         low, high = self.minimum, self.maximum
