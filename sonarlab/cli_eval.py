@@ -180,14 +180,19 @@ def _percent(value: float) -> str:
     return "-" if not math.isfinite(value) else f"{100 * value:.1f}%"
 
 
-def _angle_table(by_angle: pd.DataFrame) -> str:
-    shown = by_angle.assign(
-        agreement=[_percent(v) for v in by_angle["agreement"]],
+def _with_percentages(table: pd.DataFrame) -> pd.DataFrame:
+    """``agreement`` as a percentage and an ``interval`` column from ``ci_low``, ``ci_high``."""
+    return table.assign(
+        agreement=[_percent(v) for v in table["agreement"]],
         interval=[
             "-" if not math.isfinite(lo) else f"[{_percent(lo)}, {_percent(hi)}]"
-            for lo, hi in zip(by_angle["ci_low"], by_angle["ci_high"], strict=True)
+            for lo, hi in zip(table["ci_low"], table["ci_high"], strict=True)
         ],
-    )[["bin", "n_evaluated", "n_correct", "agreement", "interval"]]
+    )
+
+
+def _angle_table(by_angle: pd.DataFrame) -> str:
+    shown = _with_percentages(by_angle)[["bin", "n_evaluated", "n_correct", "agreement", "interval"]]
     return str(shown.to_string(index=False))
 
 
@@ -273,20 +278,20 @@ def evaluate_cmd(
     click.echo(_angle_table(ev.by_angle))
     side_by_side = None
     if compare:
-        from dataclasses import replace  # noqa: PLC0415
+        from sonarlab.evaluate import replay_divergences  # noqa: PLC0415
 
-        runs: dict[str, pd.DataFrame] = {opts.divergence: results}
-        for d in DIVERGENCES:
-            if d != opts.divergence:
-                runs[d] = _replay(ctx, opened, model, half_angle, replace(opts, divergence=d))
+        others = replay_divergences(
+            opened,
+            model,
+            [d for d in DIVERGENCES if d != opts.divergence],
+            options=opts,
+            half_angle_rad=_radians(half_angle),
+            progress=not ctx.obj["quiet"],
+        )
+        runs = {opts.divergence: results, **others}
         side_by_side = compare_runs(runs, labels, label_set=label_set, dead_band_rad=dead_band_rad)
         click.echo("")
-        shown = side_by_side.assign(
-            agreement=[_percent(v) for v in side_by_side["agreement"]],
-            interval=[
-                "-" if not math.isfinite(lo) else f"[{_percent(lo)}, {_percent(hi)}]"
-                for lo, hi in zip(side_by_side["ci_low"], side_by_side["ci_high"], strict=True)
-            ],
+        shown = _with_percentages(side_by_side).assign(
             spearman=[f"{v:+.2f}" if math.isfinite(v) else "-" for v in side_by_side["spearman"]],
         )[["name", "n_evaluated", "n_correct", "agreement", "interval", "spearman"]]
         click.echo(shown.rename(columns={"name": "divergence"}).to_string(index=False))
