@@ -517,16 +517,28 @@ class LabelStore:
                 else sum(p.stat().st_size for p in log.path.rglob("*") if p.is_file())
             )
         with self.atomic():
-            self._conn.execute(
-                "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
-                "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (sha256) DO UPDATE SET "
-                "size_bytes = coalesce(size_bytes, excluded.size_bytes), "
-                "format = coalesce(format, excluded.format), "
-                "topic = coalesce(topic, excluded.topic), "
-                "first_path = coalesce(first_path, excluded.first_path)",
-                (sha, size, fmt, topic, str(Path(where).resolve()), now_iso()),
-            )
+            self._upsert_log(sha, size, fmt, topic, str(Path(where).resolve()), now_iso())
         return sha
+
+    def _upsert_log(
+        self,
+        sha256: str,
+        size_bytes: int | None,
+        fmt: str | None,
+        topic: str | None,
+        first_path: str | None,
+        first_seen_at: str,
+    ) -> None:
+        """Record a log's metadata, keeping the facts already recorded (call inside :meth:`atomic`)."""
+        self._conn.execute(
+            "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
+            "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (sha256) DO UPDATE SET "
+            "size_bytes = coalesce(size_bytes, excluded.size_bytes), "
+            "format = coalesce(format, excluded.format), "
+            "topic = coalesce(topic, excluded.topic), "
+            "first_path = coalesce(first_path, excluded.first_path)",
+            (sha256, size_bytes, fmt, topic, first_path, first_seen_at),
+        )
 
     def logs(self) -> pd.DataFrame:
         """The logs the store knows, one row each, in the order they were first seen.

@@ -657,20 +657,13 @@ def _restore(
     unchanged = 0
     with store.atomic(), store._translate():
         for sha, meta in log_meta.items():
-            conn.execute(
-                "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
-                "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (sha256) DO UPDATE SET "
-                "size_bytes = coalesce(size_bytes, excluded.size_bytes), "
-                "format = coalesce(format, excluded.format), topic = coalesce(topic, excluded.topic), "
-                "first_path = coalesce(first_path, excluded.first_path)",
-                (
-                    sha,
-                    meta.get("size_bytes"),
-                    meta.get("format"),
-                    meta.get("topic"),
-                    meta.get("first_path"),
-                    meta.get("first_seen_at") or now_iso(),
-                ),
+            store._upsert_log(
+                sha,
+                meta.get("size_bytes"),
+                meta.get("format"),
+                meta.get("topic"),
+                meta.get("first_path"),
+                meta.get("first_seen_at") or now_iso(),
             )
         for line, rid, parent, revision in parsed:
             if parent is not None and parent not in id_map:
