@@ -104,10 +104,9 @@ class Parameter:
         if math.isinf(value) and not self.allow_inf:
             raise ConfigError(f"parameter {self.name} must be finite ({self.help}), got {value!r}")
         if kind is int:
-            whole = math.trunc(value)  # int(value) for every Real, NumPy's included
-            if float(value) != whole:
+            if not float(value).is_integer():
                 raise ConfigError(f"parameter {self.name} must be a whole number, got {value!r}")
-            number: float | int = whole
+            number: float | int = int(value) if isinstance(value, numbers.Integral) else int(float(value))
         else:
             number = float(value)
         low, high = self.minimum, self.maximum
