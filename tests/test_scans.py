@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import sonarlab.scans as scans_mod
 from sonarlab.angles import wrap
 from sonarlab.errors import ConfigError, LogFormatError
-from sonarlab.scans import assemble_scans, scan_table
+from sonarlab.scans import assemble_scans, scan_spans, scan_table
 from sonarlab.types import PingBatch, Scan
 
 if TYPE_CHECKING:
@@ -844,6 +844,31 @@ def test_results_do_not_depend_on_the_batch_split(
         assert sum(s.n_pings for s in whole) == len(pings)
         if lookahead < len(pings):
             assert max(s.n_pings for s in whole) <= lookahead
+
+
+@settings(max_examples=80, deadline=None)
+@given(
+    data=st.data(),
+    pings=random_logs(),
+    half_angle_deg=st.sampled_from([None, 30.0]),
+    lookahead=st.sampled_from([100_000, 7]),
+)
+def test_spans_are_the_scans_without_their_pings(
+    data: st.DataObject, pings: PingBatch, half_angle_deg: float | None, lookahead: int
+) -> None:
+    # Replay relies on it: the positions of each span pick out exactly the pings of its scan.
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(pings)), max_size=10)))
+    half = None if half_angle_deg is None else math.radians(half_angle_deg)
+    scans = list(assemble_scans([pings], half, max_lookahead_pings=lookahead))
+    spans = list(scan_spans(split(pings, cuts), half, max_lookahead_pings=lookahead))
+    assert len(spans) == len(scans)
+    for span, scan in zip(spans, scans, strict=True):
+        for name in ("index", "t_start_ns", "t_end_ns", "n_pings", "direction", "complete"):
+            assert getattr(span, name) == getattr(scan, name), name
+        assert (span.start_reason, span.end_reason) == (scan.start_reason, scan.end_reason)
+        at = np.arange(span.first, span.last + 1) if span.keep is None else span.keep
+        np.testing.assert_array_equal(pings.t_ns[at], scan.pings.t_ns)
+        np.testing.assert_array_equal(pings.angle_rad[at], scan.pings.angle_rad)
 
 
 def sector_log(seed: int) -> FloatArray:
