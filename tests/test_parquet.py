@@ -87,3 +87,26 @@ def test_a_foreign_parquet_table_says_what_it_lacks(tmp_path: Path) -> None:
     pq.write_table(pa.table({"time": [1, 2], "value": [0.5, 0.7]}), out)
     with pytest.raises(sl.LogFormatError, match=r"no column 't_ns', 'raw_angle'.*it has time, value"):
         sl.open_log(out)
+
+
+@pytest.mark.parametrize("name", ["t_ns", "raw_angle", "n_samples"])
+def test_a_ping_with_an_empty_time_angle_or_count_is_skipped_and_reported(tmp_path: Path, name: str) -> None:
+    good = tmp_path / "good.parquet"
+    batch = make_batch(6, 5)
+    write_parquet(good, [batch])
+    table = pq.read_table(good)
+    values = table.column(name).to_pylist()
+    values[2] = None
+    field = table.schema.field(name)
+    holed = table.set_column(table.schema.get_field_index(name), field, pa.array(values, field.type))
+    out = tmp_path / "holed.parquet"
+    pq.write_table(holed, out)
+    log = sl.open_log(out)
+    with pytest.warns(
+        sl.DataWarning, match=rf"1 ping\(s\) of row group 0 have an empty {name} .the first is ping 2"
+    ):
+        got = sl.PingBatch.concat(list(log.pings()))
+    assert [(p.kind, p.count) for p in log.problems] == [("corrupt", 1)]
+    keep = np.arange(6) != 2
+    np.testing.assert_array_equal(got.t_ns, batch.t_ns[keep])
+    np.testing.assert_array_equal(got.n_samples, batch.n_samples[keep])

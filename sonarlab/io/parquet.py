@@ -5,8 +5,9 @@ The table (see :func:`sonarlab.io.writers.write_parquet`) has one row per ping: 
 ``frequency_hz`` and ``intensities`` (a ``list<float32>`` of the ping's samples); the raw angle
 unit, the time source, the mounting and the provenance are in the file's key-value metadata.
 The reader streams row group by row group with pyarrow; a row group that cannot be decoded is
-skipped and reported, and the next ones are read. Parquet keeps its index at the end of the file,
-so a file cut short has no index left and cannot be read at all: that is a clear error.
+skipped and reported, and the next ones are read; so is a row whose ``t_ns``, ``raw_angle`` or
+``n_samples`` is empty (null). Parquet keeps its index at the end of the file, so a file cut short
+has no index left and cannot be read at all: that is a clear error.
 """
 
 from __future__ import annotations
@@ -30,6 +31,9 @@ __all__ = ["ParquetLog", "sniff"]
 MAGIC: Final = b"PAR1"
 COLUMNS: Final = ("t_ns", "raw_angle", "range_start_m", "range_step_m", "n_samples", "intensities")
 """Columns a table must have; ``angle_rad``, ``gain`` and ``frequency_hz`` are optional."""
+
+REQUIRED: Final = ("t_ns", "raw_angle", "n_samples")
+"""Columns without which a row is no ping: a row with one of them empty is skipped and reported."""
 
 BATCH_ROWS: Final = 8192
 
@@ -129,9 +133,28 @@ class ParquetLog(Log):
                 offset += rows
                 continue
             for record in table.to_batches(max_chunksize=BATCH_ROWS):
-                if record.num_rows:
-                    yield self._batch(record)
-            offset += rows
+                kept = self._complete(record, group, offset)
+                if kept.num_rows:
+                    yield self._batch(kept)
+                offset += record.num_rows
+
+    def _complete(self, record: pa.RecordBatch, group: int, offset: int) -> pa.RecordBatch:
+        """The rows that have a time, an angle and a sample count; the others are reported."""
+        import pyarrow as pa  # noqa: PLC0415
+
+        empty = {name: record.column(name).is_null().to_numpy(zero_copy_only=False) for name in REQUIRED}
+        bad = np.logical_or.reduce(list(empty.values()))
+        if not bad.any():
+            return record
+        first = int(np.argmax(bad))
+        lacking = ", ".join(name for name, mask in empty.items() if mask.any())
+        self._problem(
+            "corrupt",
+            f"{int(bad.sum())} ping(s) of row group {group} have an empty {lacking} (the first is ping "
+            f"{offset + first}); they are skipped",
+            count=int(bad.sum()),
+        )
+        return record.filter(pa.array(~bad))
 
     def _batch(self, record: pa.RecordBatch) -> PingBatch:
         def column(name: str, dtype: Any) -> np.ndarray[Any, Any]:
