@@ -34,7 +34,7 @@ import sqlite3
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any, Final, Literal, Self, SupportsIndex, get_args
@@ -680,19 +680,23 @@ class LabelStore:
     def _append(self, revision: Revision) -> int:
         """Insert a revision at the head of its scan's chain (call inside :meth:`atomic`)."""
         self._ensure_log(revision.log_sha256)
-        head = self._head(
-            revision.log_sha256, revision.label_set, revision.t_ns, revision.t_start_ns, revision.t_end_ns
-        )
+        head = self._head_of(revision)
         if head is None:
             return self._insert(revision, supersedes=None)
         if revision.t_start_ns is None and head["t_start_ns"] is not None:
-            revision = _replace(
+            revision = replace(
                 revision,
                 scan_index=head["scan_index"] if revision.scan_index is None else revision.scan_index,
                 t_start_ns=head["t_start_ns"],
                 t_end_ns=head["t_end_ns"],
             )
         return self._insert(revision, supersedes=int(head["id"]))
+
+    def _head_of(self, revision: Revision) -> sqlite3.Row | None:
+        """The head of the chain ``revision`` joins, by its time and bounds."""
+        return self._head(
+            revision.log_sha256, revision.label_set, revision.t_ns, revision.t_start_ns, revision.t_end_ns
+        )
 
     def _head(
         self, sha256: str, label_set: str, t_ns: int, t_start_ns: int | None, t_end_ns: int | None
@@ -926,12 +930,6 @@ def _use_wal(conn: sqlite3.Connection, path: Path, timeout_s: float) -> None:
             delay = min(2 * delay, 0.1)
         else:
             return
-
-
-def _replace(revision: Revision, **changes: object) -> Revision:
-    from dataclasses import replace  # noqa: PLC0415
-
-    return replace(revision, **changes)  # type: ignore[arg-type]
 
 
 def chains(rows: Sequence[Mapping[str, Any]]) -> dict[int, int]:

@@ -32,7 +32,7 @@ import sqlite3
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
@@ -412,13 +412,7 @@ def import_csv(
         for line, revision in good:
             try:
                 with store.atomic():
-                    head = store._head(
-                        revision.log_sha256,
-                        revision.label_set,
-                        revision.t_ns,
-                        revision.t_start_ns,
-                        revision.t_end_ns,
-                    )
+                    head = store._head_of(revision)
                     if head is not None and not head["retracted"] and _same(head, revision):
                         unchanged += 1
                         continue
@@ -545,8 +539,6 @@ def _history_record(row: Mapping[str, str | None]) -> dict[str, Any]:
 
 def _revision_of(rec: Mapping[str, Any]) -> Revision:
     """Check a history record and make it a :class:`Revision` keeping its time and tool."""
-    from dataclasses import replace  # noqa: PLC0415
-
     if rec.get("revision") is None:
         raise _RowError("revision is missing")
     for name in ("created_at", "tool", "tool_version"):
@@ -680,13 +672,7 @@ def _restore(
                         unchanged += 1
                         continue
                     if parent is None:
-                        head = store._head(
-                            revision.log_sha256,
-                            revision.label_set,
-                            revision.t_ns,
-                            revision.t_start_ns,
-                            revision.t_end_ns,
-                        )
+                        head = store._head_of(revision)
                         link = None if head is None else int(head["id"])
                     else:
                         link = _newest_after(conn, id_map[parent])
