@@ -21,17 +21,23 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def timed(fn: object, repeat: int) -> tuple[float, float, object]:
-    best_wall, best_cpu, out = float("inf"), float("inf"), None
-    for _ in range(repeat):
+T = TypeVar("T")
+
+
+def timed(fn: Callable[[], T], repeat: int) -> tuple[float, float, T]:
+    """Best wall and CPU seconds of ``repeat`` calls (at least one), and the last call's result."""
+    best_wall, best_cpu = float("inf"), float("inf")
+    for _ in range(max(1, repeat)):
         w0, c0 = time.perf_counter(), time.process_time()
-        out = fn()  # type: ignore[operator]
+        out = fn()
         best_wall = min(best_wall, time.perf_counter() - w0)
         best_cpu = min(best_cpu, time.process_time() - c0)
     return best_wall, best_cpu, out
@@ -57,14 +63,14 @@ def main() -> None:
     wall, cpu, run = timed(
         lambda: simulate(args.scenario, 0, duration_s=duration, n_samples=args.samples), args.repeat
     )
-    n = len(run.pings)  # type: ignore[attr-defined]
+    n = len(run.pings)
     print(f"{args.scenario}: {n:,} pings x {args.samples:,} samples")
     print(f"  wall {wall:6.2f} s   cpu {cpu:6.2f} s   {n / wall:,.0f} pings/s   (target: < 10 s)")
     wall, cpu, run = timed(lambda: simulate("straight", 0, duration_s=duration, n_samples=args.samples), 1)
-    n = len(run.pings)  # type: ignore[attr-defined]
+    n = len(run.pings)
     print(f"straight (closed loop, incl. a 120 s bottom-only pass): {n:,} pings")
     print(f"  wall {wall:6.2f} s   cpu {cpu:6.2f} s   {n / wall:,.0f} pings/s", end="   ")
-    print(f"final |e_traj| {run.final_error_m:.3f} m")  # type: ignore[attr-defined]
+    print(f"final |e_traj| {run.final_error_m:.3f} m")
 
 
 def agreement(seeds: int, settings: list[str]) -> None:
