@@ -32,6 +32,12 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 DEFAULT_CONFIG = "sonarlab.toml"
 
+# Ranges of the options in the user's units, so that a bad value is refused naming the option
+# (the library would refuse it too, but in radians and nanoseconds, with hints for Python).
+_HALF_ANGLE_DEG = click.FloatRange(0.0, 180.0, min_open=True)
+_JITTER_DEG = click.FloatRange(0.0, 180.0, max_open=True)
+_GAP_S = click.FloatRange(1e-9)  # the gap is taken in whole nanoseconds, at least one
+
 
 @contextmanager
 def _warnings_as_lines() -> Iterator[None]:
@@ -401,14 +407,14 @@ def convert(
 @click.argument("log", type=click.Path(path_type=Path))
 @click.option(
     "--half-angle",
-    type=float,
+    type=_HALF_ANGLE_DEG,
     metavar="DEG",
     help="Half-width of the scanned sector in degrees: pings beyond it are left out, and a scan "
     "is complete when it spans [-DEG, DEG].",
 )
 @click.option(
     "--jitter",
-    type=float,
+    type=_JITTER_DEG,
     default=2.0,
     show_default=True,
     metavar="DEG",
@@ -416,7 +422,7 @@ def convert(
 )
 @click.option(
     "--max-gap",
-    type=float,
+    type=_GAP_S,
     metavar="S",
     help="A pause longer than this (seconds) ends a scan (default: from the ping rate).",
 )
@@ -509,7 +515,9 @@ def bottom() -> None:
 )
 @click.option("--start-ns", type=int, help="Fit on pings at or after this time (ns since the epoch).")
 @click.option("--stop-ns", type=int, help="Fit on pings before this time (ns since the epoch).")
-@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option(
+    "--half-angle", type=_HALF_ANGLE_DEG, metavar="DEG", help="Half-width of the scanned sector in degrees."
+)
 @click.option(
     "--symbols", "n_symbols", type=int, default=8, show_default=True, help="L, the number of symbols."
 )
@@ -599,14 +607,20 @@ def bottom_show(model_file: Path) -> None:
 @click.option(
     "-o", "--output", type=click.Path(dir_okay=False, path_type=Path), help="Results file: .csv or .parquet."
 )
-@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option(
+    "--half-angle", type=_HALF_ANGLE_DEG, metavar="DEG", help="Half-width of the scanned sector in degrees."
+)
 @click.option(
     "--divergence",
     type=click.Choice(["kl", "symmetric_kl", "js", "hellinger", "chi2"]),
     help="D in eps = D(v+||p1) - D(v-||p1) (default: the model's, kl).",
 )
 @click.option(
-    "--bootstrap", type=int, default=0, show_default=True, help="Bootstrap replicates per scan (0: none)."
+    "--bootstrap",
+    type=click.IntRange(min=0),
+    default=0,
+    show_default=True,
+    help="Bootstrap replicates per scan (0: none).",
 )
 @click.option("--start-ns", type=int, help="Only pings at or after this time (ns since the epoch).")
 @click.option("--stop-ns", type=int, help="Only pings before this time (ns since the epoch).")

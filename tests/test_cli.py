@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -161,6 +162,30 @@ def test_errors_are_one_clear_line(args: list[str], expected: str) -> None:
     assert out.startswith("Error: ")
     assert expected in out
     assert out.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["scans", str(DEMO), "--half-angle", "0"], "'--half-angle': 0.0 is not in the range 0.0<x<=180.0"),
+        (["scans", str(DEMO), "--half-angle", "200"], "'--half-angle': 200.0 is not in the range"),
+        (["scans", str(DEMO), "--jitter", "-1"], "'--jitter': -1.0 is not in the range 0.0<=x<180.0"),
+        (["scans", str(DEMO), "--max-gap", "0"], "'--max-gap': 0.0 is not in the range x>=1e-09"),
+        (["bottom", "fit", str(DEMO), "-o", "m.json", "--half-angle", "-5"], "'--half-angle': -5.0"),
+        (["replay", str(DEMO), "--bottom", "MODEL", "--half-angle", "400"], "'--half-angle': 400.0"),
+        (["replay", str(DEMO), "--bottom", "MODEL", "--bootstrap", "-3"], "'--bootstrap': -3 is not in"),
+    ],
+)
+def test_options_out_of_range_are_refused_in_the_units_typed(
+    tmp_path: Path, args: list[str], message: str
+) -> None:
+    # Not the library's radians and nanoseconds, nor its hints for Python code.
+    model = tmp_path / "bottom.json"
+    if "MODEL" in args:
+        run("bottom", "fit", str(DEMO), "--scans", "0:4", "-o", str(model))
+    out = run(*[str(model) if a == "MODEL" else a for a in args], ok=False)
+    assert re.search(r"Error: Invalid value for " + re.escape(message), out), out
+    assert "radians" not in out
 
 
 def test_malformed_row_error_names_the_line(tmp_path: Path) -> None:
