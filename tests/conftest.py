@@ -1,11 +1,15 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 
 from sonarlab.types import PingBatch
+
+if TYPE_CHECKING:
+    from sonarlab.io.base import Log
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "sonarlab" / "data" / "demo-ping360.csv"
@@ -39,6 +43,12 @@ def make_batch(
         gain=np.ones(n, np.float32),
         frequency_hz=np.full(n, 750_000.0, np.float32),
     )
+
+
+def read_pings(log: Log, start_ns: int | None = None, stop_ns: int | None = None) -> PingBatch:
+    """Every ping of ``log`` (or those in ``[start_ns, stop_ns)``) in one batch; empty when none."""
+    batches = list(log.pings(start_ns, stop_ns))
+    return PingBatch.concat(batches) if batches else PingBatch.empty(log.raw_angle_unit)
 
 
 @pytest.fixture

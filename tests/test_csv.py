@@ -12,7 +12,7 @@ from hypothesis.extra import numpy as hnp
 import sonarlab as sl
 from sonarlab.angles import apply_mounting
 from sonarlab.io.csv import CsvLog, write_csv
-from tests.conftest import EXPORT, make_batch
+from tests.conftest import EXPORT, make_batch, read_pings
 
 PING360_MAPPING = {
     "angle": "Angle (gradian)",
@@ -20,10 +20,6 @@ PING360_MAPPING = {
     "intensities": "Intensity Value *",
     "ping_rate_hz": 25.0,
 }
-
-
-def read_all(log: sl.Log) -> sl.PingBatch:
-    return sl.PingBatch.concat(list(log.pings()))
 
 
 def assert_same_pings(got: sl.PingBatch, want: sl.PingBatch) -> None:
@@ -45,7 +41,7 @@ def test_round_trip_keeps_every_value(tmp_path: Path) -> None:
     path = tmp_path / "own.csv"
     assert write_csv(path, [want.take(slice(0, 15)), want.take(slice(15, 40))]) == 40
     log = sl.open_log(path)
-    got = read_all(log)
+    got = read_pings(log)
     assert_same_pings(got, want)
     assert got.gain is not None and got.frequency_hz is not None
     np.testing.assert_array_equal(got.frequency_hz, want.frequency_hz)
@@ -77,7 +73,7 @@ def test_round_trip_is_exact_for_any_float32(
     )
     path = tmp_path / "h.csv"
     write_csv(path, [want])
-    got = read_all(CsvLog(path, chunk_bytes=chunk))
+    got = read_pings(CsvLog(path, chunk_bytes=chunk))
     assert_same_pings(got, want)
 
 
@@ -85,7 +81,7 @@ def test_chunk_size_does_not_change_the_result(tmp_path: Path) -> None:
     want = make_batch(60, 7, seed=3)
     path = tmp_path / "own.csv"
     write_csv(path, [want])
-    big = read_all(CsvLog(path))
+    big = read_pings(CsvLog(path))
     for chunk in (1, 13, 256, 4096):
         log = CsvLog(path, chunk_bytes=chunk)
         batches = list(log.pings())
@@ -99,9 +95,9 @@ def test_stored_mounting_is_applied_unless_overridden(tmp_path: Path) -> None:
     path = tmp_path / "own.csv"
     mounting = sl.Mounting(zero=200, direction=-1, unit="grad")
     write_csv(path, [want], mounting=mounting)
-    got = read_all(sl.open_log(path))
+    got = read_pings(sl.open_log(path))
     np.testing.assert_allclose(got.angle_rad, apply_mounting(want.raw_angle, "grad", mounting))
-    other = read_all(sl.open_log(path, mounting="zero=0,direction=1"))
+    other = read_pings(sl.open_log(path, mounting="zero=0,direction=1"))
     np.testing.assert_allclose(other.angle_rad, apply_mounting(want.raw_angle, "grad", sl.Mounting()))
 
 
@@ -133,7 +129,7 @@ def test_newer_own_format_is_refused(tmp_path: Path) -> None:
 
 def test_ping360_export_reads_with_the_documented_mapping() -> None:
     log = sl.open_log(EXPORT, mapping=PING360_MAPPING)
-    batch = read_all(log)
+    batch = read_pings(log)
     assert len(batch) == 250
     assert batch.max_samples == 120
     assert (batch.n_samples == 120).all()
@@ -148,7 +144,7 @@ def test_ping360_export_reads_with_the_documented_mapping() -> None:
 def test_intensity_glob_takes_columns_in_natural_order(tmp_path: Path) -> None:
     path = tmp_path / "x.csv"
     path.write_text("s10,angle,s2,s1,time\n10,0.5,2,1,1000\n")
-    batch = read_all(
+    batch = read_pings(
         sl.open_log(
             path,
             mapping={
@@ -184,7 +180,7 @@ def test_time_units(tmp_path: Path, text: str, time_unit: str, expected_ns: int)
         "angle_unit": "deg",
         "intensities": "v*",
     }
-    batch = read_all(sl.open_log(path, mapping=mapping))
+    batch = read_pings(sl.open_log(path, mapping=mapping))
     assert int(batch.t_ns[0]) == expected_ns
     assert sl.open_log(path, mapping=mapping).info().time_source == "log"
 
@@ -192,7 +188,7 @@ def test_time_units(tmp_path: Path, text: str, time_unit: str, expected_ns: int)
 def test_semicolons_with_decimal_commas(tmp_path: Path) -> None:
     path = tmp_path / "eu.csv"
     path.write_text("Zeit (s);Winkel (deg);A1;A2\n10,5;-12,25;3;4\n11,0;12,5;5,5;6\n", encoding="utf-8")
-    batch = read_all(
+    batch = read_pings(
         sl.open_log(
             path,
             mapping={
@@ -213,7 +209,7 @@ def test_semicolons_with_decimal_commas(tmp_path: Path) -> None:
 def test_tabs_and_range_columns(tmp_path: Path) -> None:
     path = tmp_path / "tab.tsv"
     path.write_text("t\tangle\tstep\tstart\tb0\tb1\tb2\n5\t100\t0.02\t0.5\t1\t2\t\n")
-    batch = read_all(
+    batch = read_pings(
         sl.open_log(
             path,
             mapping={
@@ -263,7 +259,7 @@ def test_skip_policy_reports_bad_rows(tmp_path: Path) -> None:
     }
     log = sl.open_log(path, mapping=mapping)
     with pytest.warns(sl.DataWarning):
-        batch = read_all(log)
+        batch = read_pings(log)
     np.testing.assert_array_equal(batch.t_ns, [1_000_000_000, 4_000_000_000])
     assert sorted(p.line for p in log.problems if p.line is not None) == [3, 4]
     assert all(p.kind == "corrupt" for p in log.problems)
@@ -280,7 +276,7 @@ def test_blank_lines_are_skipped_without_shifting_line_numbers(tmp_path: Path) -
         "intensities": "v*",
     }
     with pytest.raises(sl.LogFormatError, match=r"blank\.csv:4: "):
-        read_all(sl.open_log(path, mapping=mapping))
+        read_pings(sl.open_log(path, mapping=mapping))
 
 
 # -- malformed files: each a SonarlabError at path:line with a fix ----------------------------
@@ -387,7 +383,7 @@ def test_malformed_csv(tmp_path: Path, text: str, mapping: dict[str, object] | N
     path = tmp_path / "m.csv"
     path.write_text(text)
     with pytest.raises(sl.SonarlabError, match=pattern) as caught:
-        read_all(sl.open_log(path, mapping=mapping))
+        read_pings(sl.open_log(path, mapping=mapping))
     message = str(caught.value)
     if "line" in pattern or re.match(r".*m\\\.csv:\d", pattern):
         assert message.startswith(f"{path}:")

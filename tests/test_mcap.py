@@ -34,7 +34,7 @@ from sonarlab.io.messages import (
     message_definition,
 )
 from sonarlab.io.rosmsg import Packed
-from tests.conftest import ROOT, make_batch
+from tests.conftest import ROOT, make_batch, read_pings
 
 FIXTURES = ROOT / "data_fixtures"
 GOLDEN: dict[str, dict[str, Any]] = json.loads((FIXTURES / "mcap-golden.json").read_text())
@@ -61,11 +61,6 @@ def open_fixture(name: str | Path, *, like: Path | None = None, **kw: Any) -> Mc
     )
 
 
-def read_all(log: sl.Log, start_ns: int | None = None, stop_ns: int | None = None) -> sl.PingBatch:
-    batches = list(log.pings(start_ns, stop_ns))
-    return sl.PingBatch.concat(batches) if batches else sl.PingBatch.empty(log.raw_angle_unit)
-
-
 def assert_same_pings(got: sl.PingBatch, want: sl.PingBatch) -> None:
     assert len(got) == len(want)
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
@@ -90,14 +85,14 @@ def assert_same_pings(got: sl.PingBatch, want: sl.PingBatch) -> None:
 
 def quiet_read(path: Path, **kw: Any) -> sl.PingBatch:
     """Read a log that must raise no DataWarning (pyproject makes them errors)."""
-    return read_all(open_fixture(path, **kw))
+    return read_pings(open_fixture(path, **kw))
 
 
 def damaged_read(path: Path, **kw: Any) -> tuple[sl.PingBatch, tuple[sl.Problem, ...]]:
     """Read a damaged log, which must warn."""
     log = open_fixture(path, **kw)
     with pytest.warns(sl.DataWarning):
-        got = read_all(log)
+        got = read_pings(log)
     assert log.problems, "a damaged log must report what it skipped"
     return got, log.problems
 
@@ -187,7 +182,7 @@ def reference_pings(path: Path, log: McapLog, *, fast: bool) -> sl.PingBatch:
 def test_fixture_matches_its_golden_facts(name: str) -> None:
     facts = GOLDEN[name]
     log = open_fixture(name)
-    got = read_all(log)
+    got = read_pings(log)
     assert len(got) == facts["n_pings"]
     assert int(got.t_ns[0]) == facts["t_start_ns"]
     assert int(got.t_ns[-1]) == facts["t_end_ns"]
@@ -214,7 +209,7 @@ def test_fixture_matches_its_golden_facts(name: str) -> None:
 def test_rawsonarimage_fixture_keeps_16_bit_samples_and_its_stored_mounting() -> None:
     facts = GOLDEN["data_fixtures/mcap-ros2-rawsonarimage.mcap"]
     log = open_fixture("mcap-ros2-rawsonarimage.mcap")
-    got = read_all(log)
+    got = read_pings(log)
     assert log.mounting == AXIS  # stored by write_mcap, applied with no mounting given
     assert float(np.nanmax(got.intensities)) == facts["max_intensity"] > 255
     assert log.info().metadata["generator"] == "data_fixtures/gen_mcap.py"
@@ -225,7 +220,7 @@ def test_two_sonar_topics_need_a_topic() -> None:
         sl.open_log(TWO)
     for topic, facts in GOLDEN["data_fixtures/mcap-two-sonars.mcap"]["topics"].items():
         log = sl.open_log(TWO, topic=topic)
-        got = read_all(log)
+        got = read_pings(log)
         assert len(got) == facts["n_pings"]
         assert int(got.t_ns[0]) == facts["t_start_ns"]
         assert int(got.t_ns[-1]) == facts["t_end_ns"]
@@ -254,8 +249,8 @@ def test_committed_fixtures_are_not_stale(tmp_path: Path) -> None:
     for name, facts in GOLDEN.items():
         topics = list(facts["topics"]) if "topics" in facts else [None]
         for topic in topics:
-            fresh = read_all(open_fixture(tmp_path / name, topic=topic))
-            committed = read_all(open_fixture(name, topic=topic))
+            fresh = read_pings(open_fixture(tmp_path / name, topic=topic))
+            committed = read_pings(open_fixture(name, topic=topic))
             assert_same_pings(fresh, committed)
 
 
@@ -266,10 +261,10 @@ def test_committed_fixtures_are_not_stale(tmp_path: Path) -> None:
 @pytest.mark.parametrize("fast", [True, False])
 def test_chunk_reader_matches_mcap_iter_messages(name: str, fast: bool) -> None:
     log = open_fixture(name)
-    got = read_all(open_fixture(name, batch_messages=7))
+    got = read_pings(open_fixture(name, batch_messages=7))
     want = reference_pings(ROOT / name, log, fast=fast)
     assert_same_pings(got, want)
-    assert_same_pings(read_all(log), want)
+    assert_same_pings(read_pings(log), want)
 
 
 # -- writing and reading back ------------------------------------------------------------------
@@ -293,7 +288,7 @@ def test_round_trip(tmp_path: Path, dialect: str, message: str, compression: str
     assert n == 60
     log = sl.open_log(path)
     assert isinstance(log, McapLog)
-    got = read_all(log)
+    got = read_pings(log)
     assert log.mounting == AXIS
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
     np.testing.assert_array_equal(got.n_samples, want.n_samples)
@@ -347,7 +342,7 @@ def test_raw_sonar_image_keeps_every_sample_exactly(
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "x.mcap"
         write_mcap(path, [want], dialect=dialect)  # type: ignore[arg-type]
-        got = read_all(sl.open_log(path))
+        got = read_pings(sl.open_log(path))
     np.testing.assert_array_equal(got.n_samples, want.n_samples)
     np.testing.assert_array_equal(got.intensities[:, :width], want.intensities)
 
@@ -371,7 +366,7 @@ def test_writer_stores_what_the_reader_needs(tmp_path: Path) -> None:
     assert meta["sonarlab_version"] == sl.__version__
     assert meta["mounting"] == "zero=200,direction=-1,unit=grad"
     np.testing.assert_allclose(
-        read_all(log).angle_rad, apply_mounting(want.raw_angle, "grad", log.mounting), atol=1e-6
+        read_pings(log).angle_rad, apply_mounting(want.raw_angle, "grad", log.mounting), atol=1e-6
     )
     given = sl.open_log(path, mounting="zero=0,direction=1,unit=deg", speed_of_sound=1490.0)
     assert given.mounting == sl.Mounting(zero=0.0, direction=1, unit="deg")
@@ -418,7 +413,7 @@ def test_writer_keeps_log_times_beside_header_stamps(tmp_path: Path) -> None:
     )
     path = tmp_path / "times.mcap"
     write_mcap(path, [want])
-    got = read_all(sl.open_log(path))
+    got = read_pings(sl.open_log(path))
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
     assert got.log_time_ns is not None
     np.testing.assert_array_equal(got.log_time_ns, base.t_ns + 7_000)
@@ -442,7 +437,7 @@ def test_a_log_with_no_pings(tmp_path: Path) -> None:
     path = tmp_path / "empty.mcap"
     assert write_mcap(path, []) == 0
     log = sl.open_log(path)
-    assert len(read_all(log)) == 0
+    assert len(read_pings(log)) == 0
     assert log.info().n_pings == 0
 
 
@@ -451,7 +446,7 @@ def test_sniffs_the_content_not_the_name(tmp_path: Path) -> None:
     shutil.copy(ECHO, renamed)
     log = sl.open_log(renamed)
     assert isinstance(log, McapLog)
-    assert len(read_all(log)) == GOLDEN["data_fixtures/mcap-ros2-sonarecho.mcap"]["n_pings"]
+    assert len(read_pings(log)) == GOLDEN["data_fixtures/mcap-ros2-sonarecho.mcap"]["n_pings"]
     assert sniff(MAGIC + b"\x01")
     assert sniff(MAGIC[:6])  # a cut file is still recognised, to say it was cut
     assert not sniff(b"\x89PNG\r\n\x1a\n")
@@ -469,7 +464,7 @@ def test_batches_do_not_change_the_pings() -> None:
 def test_time_interval(tmp_path: Path) -> None:
     full = quiet_read(ECHO)
     lo, hi = int(full.t_ns[17]), int(full.t_ns[63])
-    got = read_all(open_fixture(ECHO), lo, hi)
+    got = read_pings(open_fixture(ECHO), lo, hi)
     assert_same_pings(got, full.take(slice(17, 63)))
 
 
@@ -499,7 +494,7 @@ def test_overlapping_chunks_come_out_in_log_time_order(tmp_path: Path) -> None:
         spans = sorted((c.message_start_time, c.message_end_time) for c in summary.chunk_indexes)
     assert any(b[0] < a[1] for a, b in itertools.pairwise(spans)), "the chunks must overlap"
     for data in (path.read_bytes(), without_summary(path.read_bytes())):
-        got = read_all(sl.open_log(write(tmp_path, "x.mcap", data)))
+        got = read_pings(sl.open_log(write(tmp_path, "x.mcap", data)))
         np.testing.assert_array_equal(got.t_ns, want.t_ns)
         np.testing.assert_array_equal(got.intensities, want.intensities)
 
@@ -511,7 +506,7 @@ def test_a_file_without_summary_is_walked(tmp_path: Path) -> None:
     full = quiet_read(ECHO)
     path = write(tmp_path, "nosummary.mcap", without_summary(ECHO.read_bytes()))
     log = open_fixture(path)
-    assert_same_pings(read_all(log), full)  # no warning: a valid file without indexes
+    assert_same_pings(read_pings(log), full)  # no warning: a valid file without indexes
     (topic,) = log.info().topics
     assert topic.message_count == len(full)
     assert topic.t_start_ns == int(full.log_time_ns[0])  # type: ignore[index]
@@ -559,7 +554,7 @@ def check_cut(tmp: Path, source: Path, cut: int, full: sl.PingBatch) -> int | No
         assert "copy the file again" in str(refused)
         return None
     with pytest.warns(sl.DataWarning, match="cut"):
-        got = read_all(log)
+        got = read_pings(log)
     kinds = [p.kind for p in log.problems]
     assert "truncated" in kinds
     (truncated,) = [p for p in log.problems if p.kind == "truncated"]
@@ -601,7 +596,7 @@ def test_a_cut_compressed_chunk_gives_back_its_first_messages(tmp_path: Path, co
     want = make_batch(3000, 400)
     source = tmp_path / f"{compression}.mcap"
     write_mcap(source, [want], compression=compression, chunk_size=400_000)  # type: ignore[arg-type]
-    full = read_all(sl.open_log(source))
+    full = read_pings(sl.open_log(source))
     start, end = chunk_spans(source.read_bytes())[1]
     before = check_cut(tmp_path, source, start, full)
     inside = check_cut(tmp_path, source, start + (end - start) * 3 // 4, full)
@@ -704,7 +699,7 @@ def test_a_damaged_ping_in_an_uncompressed_chunk_costs_only_that_ping(tmp_path: 
     assert problems[0].offset == payload_start - 31  # the message record: 9 + 22 header bytes
     assert "was skipped" in problems[0].message
     # A flipped sample value cannot be detected without a CRC: every ping is still there.
-    sample = read_all(open_fixture(write(tmp_path, "sample.mcap", flip(data, ends[20] - 2, 0x01))))
+    sample = read_pings(open_fixture(write(tmp_path, "sample.mcap", flip(data, ends[20] - 2, 0x01))))
     assert len(sample) == len(full)
     differs = np.flatnonzero((sample.intensities != full.intensities).any(axis=1))
     assert differs.tolist() == [20]
@@ -796,7 +791,7 @@ def test_a_mapping_to_a_missing_field_says_so() -> None:
         BINS, mapping={"type": "lab_sonar/msg/Echo", "angle": "heading", "intensities": "bins[].intensity"}
     )
     with pytest.raises(sl.UnsupportedMessageError, match=r"mcap-ros2-custom-bins.mcap: .*no field 'heading'"):
-        read_all(log)
+        read_pings(log)
 
 
 def test_channels_sonarlab_cannot_decode_are_listed(tmp_path: Path) -> None:
@@ -830,7 +825,7 @@ def test_other_channels_are_left_alone(tmp_path: Path) -> None:
         writer.finish()
     for data in (path.read_bytes(), without_summary(path.read_bytes())):
         log = sl.open_log(write(tmp_path, "m.mcap", data))
-        got = read_all(log)
+        got = read_pings(log)
         np.testing.assert_array_equal(got.t_ns, want.t_ns)
         np.testing.assert_array_equal(got.intensities, want.intensities)
         topics = {t.name: t for t in log.info().topics}
@@ -842,7 +837,7 @@ def test_no_warning_on_good_fixtures() -> None:
     for name in SINGLE:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            read_all(open_fixture(name))
+            read_pings(open_fixture(name))
 
 
 def test_crc_helper_matches_the_format(tmp_path: Path) -> None:
@@ -894,7 +889,7 @@ def test_a_ros2idl_schema_is_read(tmp_path: Path) -> None:
         "angle_unit": "deg",
         "intensities": "intensities",
     }
-    got = read_all(sl.open_log(path, mapping=mapping))
+    got = read_pings(sl.open_log(path, mapping=mapping))
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
     np.testing.assert_array_equal(got.intensities[:, :6], want.intensities)
     np.testing.assert_array_equal(got.raw_angle, want.raw_angle.astype(np.float32))
@@ -918,7 +913,7 @@ def test_ros1_and_ros2_channels_in_one_file(tmp_path: Path) -> None:
         writer.finish()
     with pytest.raises(sl.ConfigError, match=r"2 sonar topics: /ros1 .*/ros2 "):
         sl.open_log(path)
-    ros1, ros2 = read_all(sl.open_log(path, topic="/ros1")), read_all(sl.open_log(path, topic="/ros2"))
+    ros1, ros2 = read_pings(sl.open_log(path, topic="/ros1")), read_pings(sl.open_log(path, topic="/ros2"))
     assert ros1.raw_angle_unit == "grad" and ros2.raw_angle_unit == "rad"
     for got in (ros1, ros2):
         np.testing.assert_array_equal(got.t_ns, want.t_ns)
@@ -983,7 +978,7 @@ def test_messages_outside_chunks(tmp_path: Path) -> None:
             writer.add_message(cid, log_time=t, data=data, publish_time=t)
         writer.finish()
     assert not chunk_spans(path.read_bytes())
-    got = read_all(sl.open_log(path))
+    got = read_pings(sl.open_log(path))
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
     np.testing.assert_array_equal(got.intensities, want.intensities)
     ends = payload_ends(path)
@@ -991,7 +986,7 @@ def test_messages_outside_chunks(tmp_path: Path) -> None:
     short = write(tmp_path, "cut.mcap", path.read_bytes()[:cut])
     log = sl.open_log(short)
     with pytest.warns(sl.DataWarning, match="cut"):
-        part = read_all(log)
+        part = read_pings(log)
     assert len(part) == 25
     np.testing.assert_array_equal(part.intensities, want.intensities[:25])
     (problem,) = log.problems
@@ -1008,7 +1003,7 @@ def test_reading_ahead_in_a_thread_changes_nothing(tmp_path: Path) -> None:
     for prefetch in (False, True):
         log = open_fixture(path, like=ECHO, prefetch=prefetch)
         with pytest.warns(sl.DataWarning):
-            got = read_all(log)
+            got = read_pings(log)
         outcomes.append((got, log.problems))
     (a, problems_a), (b, problems_b) = outcomes
     assert_same_pings(a, b)

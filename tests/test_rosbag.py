@@ -32,7 +32,7 @@ from sonarlab.io.rosbag import (
     write_rosbag1,
     write_rosbag2,
 )
-from tests.conftest import ROOT, make_batch
+from tests.conftest import ROOT, make_batch, read_pings
 
 FIXTURES = ROOT / "data_fixtures"
 GOLDEN: dict[str, dict[str, Any]] = json.loads((FIXTURES / "rosbag-golden.json").read_text())
@@ -59,11 +59,6 @@ DB3 = SONARECHO2 / "rosbag2-sonarecho-sqlite3.db3"
 
 def mapping_for(path: Path) -> dict[str, object] | None:
     return CUSTOM_MAPPING if "custom" in path.name else None
-
-
-def read_all(log: sl.Log) -> sl.PingBatch:
-    batches = list(log.pings())
-    return sl.PingBatch.concat(batches) if batches else sl.PingBatch.empty(log.raw_angle_unit)
 
 
 def assert_same_pings(got: sl.PingBatch, want: sl.PingBatch) -> None:
@@ -95,7 +90,7 @@ def read_damaged(path: Path, **kwargs: Any) -> tuple[sl.Log, sl.PingBatch, list[
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", sl.DataWarning)
         log = sl.open_log(path, **kwargs)
-        batch = read_all(log)
+        batch = read_pings(log)
     texts = [str(w.message) for w in caught if issubclass(w.category, sl.DataWarning)]
     assert len(texts) == len(log.problems), "every problem is also a warning"
     return log, batch, texts
@@ -209,7 +204,7 @@ def test_fixture_matches_its_golden_facts(name: str) -> None:
     assert info.problems == ()
     assert info.metadata["topic"] == facts["topic"]
     assert info.metadata["message_type"] == facts["message_type"]
-    batch = read_all(log)
+    batch = read_pings(log)
     assert float(np.nansum(batch.intensities, dtype=np.float64)) == facts["intensity_sum"]
     # header stamps and log times agree in these bags
     assert batch.log_time_ns is not None
@@ -224,7 +219,8 @@ def test_fixtures_are_not_stale(tmp_path: Path) -> None:
         fresh, committed = tmp_path / name, ROOT / name
         mapping = mapping_for(committed)
         assert_same_pings(
-            read_all(sl.open_log(fresh, mapping=mapping)), read_all(sl.open_log(committed, mapping=mapping))
+            read_pings(sl.open_log(fresh, mapping=mapping)),
+            read_pings(sl.open_log(committed, mapping=mapping)),
         )
 
 
@@ -293,7 +289,7 @@ def test_round_trip(tmp_path: Path, container: str, message: str) -> None:
     )
     log = sl.open_log(path)
     assert isinstance(log, Rosbag1Log if container.startswith("ros1") else Rosbag2Log)
-    got = read_all(log)
+    got = read_pings(log)
     assert len(got) == 40
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
     np.testing.assert_array_equal(got.n_samples, want.n_samples)
@@ -347,7 +343,7 @@ def test_raw_sonar_image_keeps_every_sample_type_exactly(tmp_path: Path, contain
         raw_angle_unit="grad",
     )
     path = write(container, tmp_path / "bag", [want])
-    got = read_all(sl.open_log(path))
+    got = read_pings(sl.open_log(path))
     np.testing.assert_array_equal(got.intensities, want.intensities)
 
 
@@ -379,7 +375,7 @@ def test_any_float32_samples_survive_a_bag(
     )
     folder = tmp_path_factory.mktemp("h")
     path = write("ros1" if ros1 else "ros2-sqlite3", folder / "bag", [want])
-    got = read_all(sl.open_log(path))
+    got = read_pings(sl.open_log(path))
     np.testing.assert_array_equal(got.n_samples, counts)
     np.testing.assert_array_equal(got.intensities, want.intensities)
     np.testing.assert_array_equal(got.t_ns, want.t_ns)
@@ -398,7 +394,7 @@ def test_the_callers_mounting_and_speed_of_sound_win(tmp_path: Path, container: 
     log = sl.open_log(path, mounting=mine, speed_of_sound=1510.0)
     assert log.mounting == mine
     assert log.speed_of_sound == 1510.0
-    got = read_all(log)
+    got = read_pings(log)
     np.testing.assert_allclose(got.angle_rad, apply_mounting(want.raw_angle, "grad", mine), atol=1e-6)
 
 
@@ -407,7 +403,7 @@ def test_a_mounting_without_unit_is_stored_in_the_pings_unit(tmp_path: Path) -> 
     path = write("ros2-mcap", tmp_path / "bag", [want], mounting=sl.Mounting(zero=200.0, direction=1))
     log = sl.open_log(path)
     assert log.mounting == MOUNTING  # the zero is in gradians although the messages hold radians
-    np.testing.assert_allclose(read_all(log).angle_rad, want.angle_rad, atol=1e-6)
+    np.testing.assert_allclose(read_pings(log).angle_rad, want.angle_rad, atol=1e-6)
 
 
 @pytest.mark.parametrize("container", CONTAINERS)
@@ -490,15 +486,15 @@ def rosbags_pings(path: Path, log: sl.Log) -> sl.PingBatch:
 )
 def test_fast_path_gives_the_pings_rosbags_gives(path: Path) -> None:
     log = sl.open_log(path, mapping=mapping_for(path))
-    assert_same_pings(read_all(log), rosbags_pings(path, log))
+    assert_same_pings(read_pings(log), rosbags_pings(path, log))
 
 
 @pytest.mark.parametrize("batch_messages", [1, 7, 1000])
 def test_batch_size_does_not_change_the_pings(batch_messages: int) -> None:
-    want = read_all(sl.open_log(IMAGE1_LZ4))
-    assert_same_pings(read_all(Rosbag1Log(IMAGE1_LZ4, batch_messages=batch_messages)), want)
-    want2 = read_all(sl.open_log(SONARECHO2))
-    assert_same_pings(read_all(Rosbag2Log(SONARECHO2, batch_messages=batch_messages)), want2)
+    want = read_pings(sl.open_log(IMAGE1_LZ4))
+    assert_same_pings(read_pings(Rosbag1Log(IMAGE1_LZ4, batch_messages=batch_messages)), want)
+    want2 = read_pings(sl.open_log(SONARECHO2))
+    assert_same_pings(read_pings(Rosbag2Log(SONARECHO2, batch_messages=batch_messages)), want2)
 
 
 # -- opening ---------------------------------------------------------------------------------
@@ -508,7 +504,7 @@ def test_a_bag_renamed_dat_is_still_a_bag(tmp_path: Path) -> None:
     renamed = tmp_path / "dive.dat"
     shutil.copy(SONARECHO1, renamed)
     assert sniff_format(renamed) == "rosbag1"
-    assert_same_pings(read_all(sl.open_log(renamed)), read_all(sl.open_log(SONARECHO1)))
+    assert_same_pings(read_pings(sl.open_log(renamed)), read_pings(sl.open_log(SONARECHO1)))
 
 
 def test_a_ros2_folder_and_its_db3_are_one_log(tmp_path: Path) -> None:
@@ -516,7 +512,7 @@ def test_a_ros2_folder_and_its_db3_are_one_log(tmp_path: Path) -> None:
     assert sniff_format(DB3) == "rosbag2"
     folder, db3 = sl.open_log(SONARECHO2), sl.open_log(DB3)
     assert isinstance(db3, Rosbag2Log)
-    assert_same_pings(read_all(db3), read_all(folder))
+    assert_same_pings(read_pings(db3), read_pings(folder))
     assert db3.mounting == MOUNTING  # from the metadata the database keeps
     assert folder.info().sha256 == db3.info().sha256 == sl.io.file_sha256(DB3)
     assert folder.info().size_bytes == DB3.stat().st_size
@@ -532,7 +528,7 @@ def test_a_ros2_folder_without_metadata_yaml_is_read_from_its_storage(tmp_path: 
     assert sniff_format(bare) == "rosbag2"
     log = sl.open_log(bare)
     assert log.mounting == MOUNTING  # custom data kept inside the storage file
-    assert_same_pings(read_all(log), read_all(sl.open_log(folder)))
+    assert_same_pings(read_pings(log), read_pings(sl.open_log(folder)))
     assert log.info().problems == ()
 
 
@@ -552,7 +548,7 @@ def test_a_zstd_compressed_ros2_bag_is_read_through_rosbags(tmp_path: Path) -> N
             writer.write(conn, t, m)
         writer.set_custom_data(CUSTOM_DATA_PREFIX + "mounting", MOUNTING.describe())
     log = sl.open_log(tmp_path / "z")
-    got = read_all(log)
+    got = read_pings(log)
     np.testing.assert_array_equal(got.intensities, want.intensities)
     np.testing.assert_allclose(got.angle_rad, want.angle_rad, atol=1e-6)
 
@@ -575,7 +571,7 @@ def test_a_split_ros2_bag_is_read_file_after_file(tmp_path: Path) -> None:
     split.mkdir()
     shutil.copy(tmp_path / "a" / "a.db3", split / "split_0.db3")
     shutil.copy(tmp_path / "b" / "b.db3", split / "split_1.db3")
-    got = read_all(sl.open_log(split))
+    got = read_pings(sl.open_log(split))
     np.testing.assert_array_equal(got.t_ns, np.concatenate([first.t_ns, shifted.t_ns]))
 
 
@@ -640,7 +636,7 @@ def test_a_ros2_custom_type_is_read_from_its_embedded_definition(tmp_path: Path)
             writer.write(conn, t, bytes(store.serialize_cdr(msg, "lab_sonar/msg/BinnedEcho")))
     with pytest.raises(sl.UnsupportedMessageError, match=r"/lab/bins \(lab_sonar/msg/BinnedEcho\).*--map"):
         sl.open_log(tmp_path / "lab")
-    got = read_all(sl.open_log(tmp_path / "lab", mapping=CUSTOM_MAPPING))
+    got = read_pings(sl.open_log(tmp_path / "lab", mapping=CUSTOM_MAPPING))
     np.testing.assert_array_equal(got.n_samples, np.arange(1, 7))
     np.testing.assert_array_equal(got.intensities[5], 50 + np.arange(6))
     np.testing.assert_array_equal(got.raw_angle, np.arange(6) - 3.0)
@@ -674,7 +670,7 @@ def cut(tmp_path: Path, source: Path, at: int, name: str = "cut.bag") -> Path:
 
 def test_truncation_sweep_returns_every_complete_message(tmp_path: Path) -> None:
     data = SONARECHO1.read_bytes()
-    full = read_all(sl.open_log(SONARECHO1))
+    full = read_pings(sl.open_log(SONARECHO1))
     ends = np.asarray(message_ends(SONARECHO1, "/sonar"))
     (meta_end,) = message_ends(SONARECHO1, METADATA_TOPIC)
     stop = index_pos(data)
@@ -733,7 +729,7 @@ def test_a_cut_compressed_chunk_yields_its_recoverable_prefix(tmp_path: Path, co
 
 
 def test_a_lz4_bag_cut_anywhere_gives_a_prefix(tmp_path: Path) -> None:
-    full = read_all(sl.open_log(IMAGE1_LZ4))
+    full = read_pings(sl.open_log(IMAGE1_LZ4))
     data = IMAGE1_LZ4.read_bytes()
     counts: list[int] = []
     for at in range(4200, index_pos(data) + 1, 97):
@@ -789,7 +785,7 @@ def test_a_corrupt_compressed_chunk_is_skipped_and_the_rest_read(tmp_path: Path,
 
 def test_a_dropped_index_is_read_record_by_record(tmp_path: Path) -> None:
     data = IMAGE1_LZ4.read_bytes()
-    full = read_all(sl.open_log(IMAGE1_LZ4))
+    full = read_pings(sl.open_log(IMAGE1_LZ4))
     path = cut(tmp_path, IMAGE1_LZ4, index_pos(data))
     log, got, _ = read_damaged(path)
     assert_same_pings(got, full)
@@ -815,7 +811,7 @@ def test_a_damaged_index_falls_back_to_the_records(tmp_path: Path) -> None:
     data[start : start + 40] = bytes(range(40))
     (tmp_path / "d.bag").write_bytes(bytes(data))
     log, got, _ = read_damaged(tmp_path / "d.bag")
-    assert_same_pings(got, read_all(sl.open_log(SONARECHO1)))
+    assert_same_pings(got, read_pings(sl.open_log(SONARECHO1)))
     assert kinds(log)[0] == "corrupt"
     assert log.problems[0].offset == start
     assert "the bag's index at offset" in log.problems[0].message
@@ -828,7 +824,7 @@ def test_a_zero_length_record_is_skipped(tmp_path: Path) -> None:
     damaged = data[:at] + bytes(8) + data[at:]  # header length 0, data length 0
     (tmp_path / "z.bag").write_bytes(damaged)
     log, got, _ = read_damaged(tmp_path / "z.bag")
-    assert_same_pings(got, read_all(sl.open_log(SONARECHO1)))
+    assert_same_pings(got, read_pings(sl.open_log(SONARECHO1)))
     skipped = [p for p in log.problems if p.offset == at]
     assert len(skipped) == 1
     assert skipped[0].kind == "corrupt"
@@ -873,7 +869,7 @@ def test_a_huge_length_field_costs_one_chunk_not_memory(tmp_path: Path, indexed:
     data[where : where + 4] = struct.pack("<I", 0xFFFFFFF0)
     (tmp_path / "h.bag").write_bytes(bytes(data))
     log, got, _ = read_damaged(tmp_path / "h.bag")
-    full = read_all(sl.open_log(SONARECHO1))
+    full = read_pings(sl.open_log(SONARECHO1))
     keep = ~np.isin(full.t_ns, lost)
     assert_same_pings(got, full.take(keep))
     corrupt = [p for p in log.problems if p.kind == "corrupt"]
@@ -886,7 +882,7 @@ def test_a_corrupt_message_length_inside_a_plain_chunk(tmp_path: Path) -> None:
     from rosbags.rosbag1 import Reader
 
     data = bytearray(SONARECHO1.read_bytes())
-    full = read_all(sl.open_log(SONARECHO1))
+    full = read_pings(sl.open_log(SONARECHO1))
     ends = message_ends(SONARECHO1, "/sonar")
     layout = chunk_layout(SONARECHO1)
     first_chunk_end = layout[0][1] + layout[0][2]
@@ -959,7 +955,7 @@ def test_a_log_defined_driver_variant_wins_over_the_built_in_definition(tmp_path
                 water_temperature=np.float32(12.5),
             )
             writer.write(conn, (1_780_308_000 + i) * 10**9, bytes(store.serialize_ros1(msg, name)))
-    got = read_all(sl.open_log(tmp_path / "v.bag"))
+    got = read_pings(sl.open_log(tmp_path / "v.bag"))
     np.testing.assert_array_equal(got.raw_angle, 190.0 + np.arange(5))
     np.testing.assert_array_equal(got.intensities, np.arange(4)[None, :] + np.arange(5)[:, None])
     np.testing.assert_allclose(got.range_step_m, 0.5)
@@ -994,7 +990,7 @@ def test_a_message_the_fast_decoder_cannot_walk_is_still_checked(tmp_path: Path,
     mapping = {"type": name, "angle": "angle", "angle_unit": "deg", "intensities": "intensities"}
     log = Rosbag1Log(tmp_path / "n.bag", mapping=sl.FieldMapping(**mapping), batch_messages=batch_messages)  # type: ignore[arg-type]
     with pytest.warns(sl.DataWarning, match="do not decode as lab_sonar/msg/NotedEcho"):
-        got = read_all(log)
+        got = read_pings(log)
     np.testing.assert_array_equal(got.raw_angle, [0.0, 1.0, 3.0])
     assert kinds(log) == ["corrupt"]
 
@@ -1022,7 +1018,7 @@ def test_a_row_with_corrupt_cdr_costs_that_ping(tmp_path: Path) -> None:
     con.execute("UPDATE messages SET data = substr(data, 1, 30) WHERE id = ?", (rid,))
     con.commit()
     con.close()
-    full = read_all(sl.open_log(SONARECHO2))
+    full = read_pings(sl.open_log(SONARECHO2))
     log, got, _ = read_damaged(folder)
     assert_same_pings(got, full.take(np.delete(np.arange(len(full)), 5)))
     (problem,) = log.problems
@@ -1039,7 +1035,7 @@ def test_a_row_that_is_not_a_blob_is_reported(tmp_path: Path) -> None:
     con.execute("UPDATE messages SET timestamp = 'soon' WHERE id = ?", (rid2,))
     con.commit()
     con.close()
-    full = read_all(sl.open_log(SONARECHO2))
+    full = read_pings(sl.open_log(SONARECHO2))
     log, got, _ = read_damaged(folder)
     assert_same_pings(got, full.take(np.delete(np.arange(len(full)), [2, 9])))
     assert kinds(log) == ["corrupt", "corrupt"]
@@ -1055,7 +1051,7 @@ def test_a_row_that_is_not_a_blob_is_reported(tmp_path: Path) -> None:
 
 def test_a_truncated_database_yields_what_sqlite_can_read(tmp_path: Path) -> None:
     data = DB3.read_bytes()
-    full = read_all(sl.open_log(DB3))
+    full = read_pings(sl.open_log(DB3))
     page = 4096
     results: dict[int, int] = {}
     for at in [*range(page, len(data), page), len(data) - 1000, 50]:
@@ -1147,7 +1143,7 @@ def test_damaged_pages_in_the_middle_are_read_around(tmp_path: Path) -> None:
     victim = pages[len(pages) // 2]
     data[(victim - 1) * page : victim * page] = bytes(page)
     db.write_bytes(bytes(data))
-    full = read_all(sl.open_log(SONARECHO2))
+    full = read_pings(sl.open_log(SONARECHO2))
     log, got, _ = read_damaged(folder)
     assert 0 < len(got) < len(full)
     keep = np.flatnonzero(np.isin(full.t_ns, got.t_ns))
@@ -1171,7 +1167,7 @@ def test_an_older_ros2_bag_without_definitions_uses_the_built_in_ones(tmp_path: 
     con.commit()
     con.close()
     log = sl.open_log(folder)
-    assert_same_pings(read_all(log), read_all(sl.open_log(SONARECHO2)))
+    assert_same_pings(read_pings(log), read_pings(sl.open_log(SONARECHO2)))
     assert log.info().problems == ()
 
 
@@ -1192,7 +1188,7 @@ def test_an_index_that_does_not_match_its_chunk_is_not_trusted(tmp_path: Path) -
     struct.pack_into("<I", data, entries + 8, 0)  # the offset of the first entry
     (tmp_path / "i.bag").write_bytes(bytes(data))
     log, got, _ = read_damaged(tmp_path / "i.bag")
-    assert_same_pings(got, read_all(sl.open_log(SONARECHO1)))
+    assert_same_pings(got, read_pings(sl.open_log(SONARECHO1)))
     (problem,) = log.problems
     assert problem.kind == "corrupt"
     assert problem.offset == first
@@ -1210,7 +1206,7 @@ def test_a_database_cut_in_its_free_pages_is_still_reported(tmp_path: Path) -> N
     con.close()
     db.write_bytes(db.read_bytes()[:-6000])
     log, got, _ = read_damaged(folder)
-    assert_same_pings(got, read_all(sl.open_log(SONARECHO2)))  # no row was in the lost pages
+    assert_same_pings(got, read_pings(sl.open_log(SONARECHO2)))  # no row was in the lost pages
     (problem,) = log.problems
     assert problem.kind == "truncated"
     assert problem.offset == db.stat().st_size
