@@ -64,11 +64,14 @@ _label_set_option = click.option(
     "--label-set", help="Label set to use (needed when the store holds several for the log)."
 )
 _half_angle_option = click.option(
-    "--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees."
+    "--half-angle",
+    type=click.FloatRange(0.0, 180.0, min_open=True),
+    metavar="DEG",
+    help="Half-width of the scanned sector in degrees.",
 )
 _dead_band_option = click.option(
     "--dead-band",
-    type=float,
+    type=click.FloatRange(0.0, 180.0),
     default=0.0,
     show_default=True,
     metavar="DEG",
@@ -492,7 +495,9 @@ def plot_scan(
 @_labels_option(False)
 @_label_set_option
 @_half_angle_option
-@click.option("-n", "n_profiles", type=int, default=3, show_default=True, help="Profiles per panel.")
+@click.option(
+    "-n", "n_profiles", type=click.IntRange(min=1), default=3, show_default=True, help="Profiles per panel."
+)
 @_output_figure
 @_log_options
 @click.pass_context
@@ -739,7 +744,13 @@ def _mounting_and_mapping(
     required=True,
     help="Folder for index.html, the log pages and their figures.",
 )
-@click.option("--jobs", type=int, default=1, show_default=True, help="Logs analysed in parallel processes.")
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Logs analysed in parallel processes.",
+)
 @click.option(
     "--scheduler",
     metavar="tcp://HOST:PORT",
@@ -748,7 +759,11 @@ def _mounting_and_mapping(
 @_half_angle_option
 @_dead_band_option
 @click.option(
-    "--max-miss-images", type=int, default=12, show_default=True, help="Misses per log drawn as scan images."
+    "--max-miss-images",
+    type=click.IntRange(min=0),
+    default=12,
+    show_default=True,
+    help="Misses per log drawn as scan images.",
 )
 @_log_options
 @click.pass_context

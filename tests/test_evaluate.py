@@ -474,6 +474,19 @@ def test_evaluate_command_errors_are_one_line(campaign: Campaign, tmp_path: Path
     assert "--label-set" in out
 
 
+@pytest.mark.parametrize(
+    ("option", "value"), [("--dead-band", "-1"), ("--half-angle", "-5"), ("--half-angle", "0")]
+)
+def test_evaluate_command_names_an_angle_out_of_range_in_degrees(
+    campaign: Campaign, option: str, value: str
+) -> None:
+    common = ["--labels", str(campaign.labels), "--bottom", str(campaign.model)]
+    out = run_cli("evaluate", str(campaign.surveys[1]), *common, option, value, ok=False)
+    # the option the user typed and its range in degrees, not a value converted to radians
+    assert f"Invalid value for '{option}': {float(value)} is not in the range" in out
+    assert "rad" not in out
+
+
 def run_cli(*args: str, ok: bool = True) -> str:
     from click.testing import CliRunner
 

@@ -306,6 +306,21 @@ def test_plot_command_errors(campaign: Campaign, tmp_path: Path) -> None:
     assert ".png, .svg or .pdf" in out
     out = run_cli("plot", "profiles", survey, "--scan", "1", "-o", str(tmp_path / "p.png"), ok=False)
     assert "--pipe-angle" in out
+    out = run_cli(
+        "plot",
+        "profiles",
+        survey,
+        "--scan",
+        "1",
+        "--pipe-angle",
+        "3",
+        "-n",
+        "0",
+        "-o",
+        str(tmp_path / "p.png"),
+        ok=False,
+    )
+    assert "Invalid value for '-n': 0 is not in the range x>=1" in out
 
 
 def test_plot_track_of_a_simulated_log(tmp_path: Path) -> None:

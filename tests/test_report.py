@@ -194,6 +194,18 @@ def test_build_checks_its_inputs(campaign: Campaign, tmp_path: Path) -> None:
         )
 
 
+@pytest.mark.parametrize(
+    ("option", "value", "allowed"), [("--jobs", "0", "x>=1"), ("--max-miss-images", "-1", "x>=0")]
+)
+def test_report_command_checks_its_counts(
+    campaign: Campaign, tmp_path: Path, option: str, value: str, allowed: str
+) -> None:
+    common = ["--labels", str(campaign.labels), "--bottom", str(campaign.model), "--out", str(tmp_path / "r")]
+    out = run_cli("report", str(campaign.surveys[0]), *common, option, value, ok=False)
+    assert f"Invalid value for '{option}': {value} is not in the range {allowed}" in out
+    assert not (tmp_path / "r").exists()
+
+
 def test_report_command_passes_the_mounting_on(campaign: Campaign, tmp_path: Path) -> None:
     ev = evaluation_of(campaign, campaign.surveys[0])
     run_cli(
