@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any, Final
 import numpy as np
 
 from sonarlab.errors import SonarlabError
-from sonarlab.labels.store import LabelStore, default_annotator
+from sonarlab.labels.store import SECTOR_SLACK_RAD, LabelStore, _missing, default_annotator
 
 if TYPE_CHECKING:
     from matplotlib.backend_bases import Event
@@ -43,9 +43,6 @@ KEYS: Final = {
     "q": "quit",
 }
 """What each key does; a left click on the fan marks the pipe centre."""
-
-SECTOR_SLACK_RAD: Final = math.radians(1.0)
-"""How far beyond the scan's ping angles a click still marks the pipe."""
 
 _CONTENT: Final = ("kind", "pipe_angle_rad", "side", "confidence", "note", "reason")
 
@@ -228,24 +225,23 @@ class Annotator:
                 note="undo",
             )
         else:
-            content: dict[str, Any] = {k: _plain(mark.before.get(k)) for k in _CONTENT}
-            revision = self.store.add(
-                self.log_sha256,
-                _middle(scan),
-                label_set=self.label_set,
-                annotator=self.annotator,
-                scan_index=scan.index,
-                t_start_ns=scan.t_start_ns,
-                t_end_ns=scan.t_end_ns,
-                **content,
-            )
+            revision = self._write(scan, **{k: _plain(mark.before.get(k)) for k in _CONTENT})
         self.status = f"undone: scan {scan.index} is {describe_label(self.label())}"
         return revision
 
     def _mark(self, **label: Any) -> int:
         scan = self.scan
         before = self.label()
-        revision = self.store.add(
+        revision = self._write(scan, **label)
+        self._marks.append(_Mark(self.position, revision, before))
+        self.status = f"scan {scan.index}: {describe_label(self.label())}"
+        if self.advance and self.position + 1 < len(self.scans):
+            self.position += 1
+        return revision
+
+    def _write(self, scan: Scan, **label: Any) -> int:
+        """Add a revision to a scan's chain, at its middle and with its bounds as shown."""
+        return self.store.add(
             self.log_sha256,
             _middle(scan),
             label_set=self.label_set,
@@ -255,11 +251,6 @@ class Annotator:
             t_end_ns=scan.t_end_ns,
             **label,
         )
-        self._marks.append(_Mark(self.position, revision, before))
-        self.status = f"scan {scan.index}: {describe_label(self.label())}"
-        if self.advance and self.position + 1 < len(self.scans):
-            self.position += 1
-        return revision
 
 
 def _middle(scan: Scan) -> int:
@@ -268,11 +259,7 @@ def _middle(scan: Scan) -> int:
 
 def _plain(value: object) -> object:
     """A label cell as a plain Python value (NaN and pandas' NA become None)."""
-    if value is None:
-        return None
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    if type(value).__name__ in ("NAType", "NaTType"):
+    if _missing(value) or (isinstance(value, float) and math.isnan(value)):
         return None
     return value
 

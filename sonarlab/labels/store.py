@@ -111,6 +111,9 @@ _SHA256 = re.compile(r"[0-9a-f]{64}")
 _INT_COLUMNS: Final = ("t_ns", "scan_index", "t_start_ns", "t_end_ns", "supersedes")
 _FLOAT_COLUMNS: Final = ("pipe_angle_rad", "confidence")
 _ANGLE_LIMIT: Final = math.pi + 1e-9
+SECTOR_SLACK_RAD: Final = math.radians(1.0)
+"""How far beyond the angles of a scan's pings a marked pipe angle may lie (an annotator's click,
+an imported row)."""
 _EXACT_FLOAT_INT: Final = 2**53
 """Integers up to this size survive a float64 exactly; times in ns since 1970 do not."""
 

@@ -41,7 +41,13 @@ import numpy as np
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
 from sonarlab.labels.schema import SCHEMA_VERSION, now_iso
-from sonarlab.labels.store import HISTORY_COLUMNS, LabelStore, Revision, check_revision
+from sonarlab.labels.store import (
+    HISTORY_COLUMNS,
+    SECTOR_SLACK_RAD,
+    LabelStore,
+    Revision,
+    check_revision,
+)
 
 if TYPE_CHECKING:
     from sonarlab.io.base import Log
@@ -91,8 +97,6 @@ EXPORT_COLUMNS: Final = (*HISTORY_COLUMNS, *(f"log_{c}" for c in _LOG_COLUMNS))
 
 JSON_FORMAT: Final = "sonarlab-labels"
 JSON_FORMAT_VERSION: Final = 1
-SECTOR_SLACK_RAD: Final = math.radians(1.0)
-"""How far beyond the angles a scan's pings reach a marked pipe angle may lie."""
 _MAX_LISTED: Final = 20
 _EXTRA: Final = "\0extra"
 """Key of a row with more cells than the header (no real column can be named so)."""
