@@ -22,8 +22,10 @@ import click
 
 from sonarlab._version import __version__
 from sonarlab.config import load_settings, parse_key_values, parse_mapping, parse_mounting
+from sonarlab.criterion import DIVERGENCES
 from sonarlab.errors import DataWarning, SonarlabError
 from sonarlab.io import Log, open_log
+from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, QUANTIZER_KINDS
 from sonarlab.types import LogInfo
 
 __all__ = ["main"]
@@ -519,12 +521,17 @@ def bottom() -> None:
     "--half-angle", type=_HALF_ANGLE_DEG, metavar="DEG", help="Half-width of the scanned sector in degrees."
 )
 @click.option(
-    "--symbols", "n_symbols", type=int, default=8, show_default=True, help="L, the number of symbols."
+    "--symbols",
+    "n_symbols",
+    type=int,
+    default=DEFAULT_SYMBOLS,
+    show_default=True,
+    help="L, the number of symbols.",
 )
 @click.option(
     "--quantizer",
-    type=click.Choice(["vq", "uniform", "quantile"]),
-    default="vq",
+    type=click.Choice(QUANTIZER_KINDS),
+    default=DEFAULT_KIND,
     show_default=True,
     help="How feature vectors become symbols.",
 )
@@ -612,7 +619,7 @@ def bottom_show(model_file: Path) -> None:
 )
 @click.option(
     "--divergence",
-    type=click.Choice(["kl", "symmetric_kl", "js", "hellinger", "chi2"]),
+    type=click.Choice(DIVERGENCES),
     help="D in eps = D(v+||p1) - D(v-||p1) (default: the model's, kl).",
 )
 @click.option(
