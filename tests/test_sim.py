@@ -12,8 +12,19 @@ import sonarlab as sl
 from sonarlab.errors import ConfigError
 from sonarlab.features import compute_features
 from sonarlab.io import read_extra
+from sonarlab.io.writers import write_pings
 from sonarlab.replay import RESULT_COLUMNS, replay
-from sonarlab.sim import EPOCH_NS, PARAMETERS, SCENARIOS, TRUTH_TOPIC, SimRun, parse_params, simulate
+from sonarlab.sim import (
+    EPOCH_NS,
+    PARAMETERS,
+    SCENARIOS,
+    TRUTH_LABEL_SET,
+    TRUTH_TOPIC,
+    SimRun,
+    parse_params,
+    simulate,
+    truth_labels,
+)
 from sonarlab.sim.scene import Material, Scene, pipe_path, project_on_polyline
 from sonarlab.sim.sonar import (
     SonarConfig,
@@ -479,6 +490,36 @@ def test_a_run_written_as_parquet_keeps_its_pings_and_truth(tmp_path: Path) -> N
     assert len(table) == len(run.pings)
     truth = read_extra(out, TRUTH_TOPIC)
     assert [r["side"] for _, r in truth] == run.truth["side"].tolist()
+
+
+def test_truth_labels_are_the_truth_of_each_scan(tmp_path: Path) -> None:
+    run = simulate("survey", 2, duration_s=60.0, n_samples=100, pipe_length_m=8.0)
+    out = tmp_path / "run.mcap"
+    run.write(out)
+    labels = truth_labels(out)
+    truth = run.truth
+    visible = truth["pipe_visible"].to_numpy()
+    assert visible.any() and not visible.all()  # the vehicle passes the end of the pipe
+    assert labels["scan_index"].tolist() == truth["scan_index"].tolist()
+    assert labels["kind"].tolist() == np.where(visible, "pipe_angle", "absent").tolist()
+    angle = labels["pipe_angle_rad"].to_numpy(dtype=np.float64)
+    np.testing.assert_allclose(angle[visible], truth["pipe_angle_rad"].to_numpy()[visible])
+    assert np.isnan(angle[~visible]).all()
+    assert (labels["t_start_ns"] == truth["t_start_ns"]).all() and (
+        labels["t_end_ns"] == truth["t_end_ns"]
+    ).all()
+    assert ((labels["t_start_ns"] <= labels["t_ns"]) & (labels["t_ns"] <= labels["t_end_ns"])).all()
+    assert set(labels["label_set"]) == {TRUTH_LABEL_SET}
+    assert set(labels["source"]) == set(labels["annotator"]) == {"simulator"}
+
+
+def test_truth_labels_of_a_log_without_truth_say_which_streams_it_has(tmp_path: Path) -> None:
+    out = tmp_path / "plain.mcap"
+    write_pings(out, [simulate("survey", 0, duration_s=10.0, n_samples=50).pings])
+    with pytest.raises(
+        ConfigError, match=r"plain\.mcap: no extra stream '/sonarlab/truth' in this log; .* none"
+    ):
+        truth_labels(out)
 
 
 # -- parameters -------------------------------------------------------------------------------
