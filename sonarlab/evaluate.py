@@ -349,10 +349,16 @@ def evaluate(
     import pandas as pd  # noqa: PLC0415 - pandas is loaded only for tables
 
     if not (math.isfinite(dead_band_rad) and dead_band_rad >= 0):
-        raise ConfigError(f"the dead band must be a finite angle >= 0 rad, got {dead_band_rad!r}")
+        raise ConfigError(
+            f"the dead band must be a finite angle >= 0 rad, got {dead_band_rad!r}",
+            hint="give it in radians, e.g. dead_band_rad=math.radians(1.0), or 0.0 for none",
+        )
     edges = [float(e) for e in angle_bins_deg]
     if len(edges) < 2 or any(b <= a for a, b in itertools.pairwise(edges)) or edges[0] < 0:
-        raise ConfigError(f"angle bins must be >= 2 increasing edges >= 0 deg, got {list(angle_bins_deg)!r}")
+        raise ConfigError(
+            f"angle bins must be >= 2 increasing edges >= 0 deg, got {list(angle_bins_deg)!r}",
+            hint=f"give |pipe angle| edges in degrees, e.g. angle_bins_deg={DEFAULT_ANGLE_BINS_DEG}",
+        )
     _check_columns(results, _SCAN_COLUMNS, "results")
     _check_columns(labels, LABEL_COLUMNS, "labels")
     log_sha256 = results.attrs.get("log_sha256")

@@ -254,10 +254,13 @@ def test_labels_of_another_log_are_refused() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"dead_band_rad": -0.1}, "dead band"),
-        ({"dead_band_rad": math.nan}, "dead band"),
-        ({"angle_bins_deg": [0, 10, 5]}, "increasing"),
-        ({"angle_bins_deg": [3]}, "increasing"),
+        ({"dead_band_rad": -0.1}, r"dead band .* got -0\.1; give it in radians"),
+        ({"dead_band_rad": math.nan}, r"dead band .* got nan; give it in radians"),
+        (
+            {"angle_bins_deg": [0, 10, 5]},
+            r"increasing .* got \[0, 10, 5\]; give \|pipe angle\| edges in degrees",
+        ),
+        ({"angle_bins_deg": [3]}, r"increasing .* got \[3\]; give \|pipe angle\| edges in degrees"),
     ],
 )
 def test_bad_options(kwargs: dict[str, object], match: str) -> None:

@@ -246,7 +246,9 @@ def test_profiles_from_pipe_and_seabed(model_and_scans: tuple[BottomModel, list[
     peak_pipe = r[np.argmax(np.asarray(ax_pipe.get_lines()[0].get_ydata(), dtype=np.float64))]
     peak_bed = r[np.argmax(np.asarray(ax_bed.get_lines()[0].get_ydata(), dtype=np.float64))]
     assert peak_pipe < peak_bed
-    with pytest.raises(ConfigError, match="finite pipe angle"):
+    with pytest.raises(
+        ConfigError, match=r"finite pipe angle.*; pass n >= 1 and the pipe centre's angle in radians"
+    ):
         slp.profiles(s, math.nan)
 
 

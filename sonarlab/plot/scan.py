@@ -161,7 +161,8 @@ def profiles(
     if n < 1 or not math.isfinite(pipe_angle_rad) or scan.n_pings == 0:
         raise ConfigError(
             f"profiles need n >= 1, a finite pipe angle and a scan with pings; got n={n}, "
-            f"angle={pipe_angle_rad!r} rad, {scan.n_pings} pings in scan {scan.index}"
+            f"angle={pipe_angle_rad!r} rad, {scan.n_pings} pings in scan {scan.index}",
+            hint="pass n >= 1 and the pipe centre's angle in radians (e.g. from the scan's label)",
         )
     pings = scan.pings
     off = np.abs(pings.angle_rad - pipe_angle_rad)
