@@ -48,6 +48,7 @@ BadRowPolicy = Literal["raise", "skip"]
 
 ANGLE_UNITS: tuple[AngleUnit, ...] = get_args(AngleUnit)
 TIME_UNITS: tuple[TimeUnit, ...] = get_args(TimeUnit)
+TIME_SOURCES: tuple[TimeSource, ...] = get_args(TimeSource)
 
 FloatArray = npt.NDArray[np.float64]
 NumT = TypeVar("NumT", bound=np.generic)

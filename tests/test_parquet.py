@@ -110,3 +110,20 @@ def test_a_ping_with_an_empty_time_angle_or_count_is_skipped_and_reported(tmp_pa
     keep = np.arange(6) != 2
     np.testing.assert_array_equal(got.t_ns, batch.t_ns[keep])
     np.testing.assert_array_equal(got.n_samples, batch.n_samples[keep])
+
+
+def test_the_stored_time_source_is_kept_and_a_bad_angle_unit_is_a_clear_error(tmp_path: Path) -> None:
+    out = tmp_path / "p.parquet"
+    write_parquet(out, [make_batch(5, 4)], time_source="header")
+    assert sl.open_log(out).time_source == "header"
+    table = pq.read_table(out)
+    meta = dict(table.schema.metadata)
+    pq.write_table(table.replace_schema_metadata({**meta, b"time_source": b"clock"}), out)
+    assert sl.open_log(out).time_source == "log"  # a value sonarlab does not know: the log time
+    pq.write_table(table.replace_schema_metadata({**meta, b"raw_angle_unit": b"turns"}), out)
+    with pytest.raises(
+        sl.LogFormatError,
+        match=r"p\.parquet: the table's raw_angle_unit 'turns' is not one of rad, deg, grad, tritech"
+        r".*write the table again",
+    ):
+        sl.open_log(out)

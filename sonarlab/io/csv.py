@@ -42,6 +42,7 @@ from sonarlab.errors import LogFormatError, MappingError
 from sonarlab.io.base import Log
 from sonarlab.types import (
     ANGLE_UNITS,
+    TIME_SOURCES,
     AngleUnit,
     FieldMapping,
     Mounting,
@@ -356,7 +357,7 @@ class CsvLog(Log):
         if self._layout.time_col is None:
             return "synthesized"
         stated = self._meta.get("time_source")
-        return stated if stated in ("header", "log", "synthesized") else "log"  # type: ignore[return-value]
+        return next((source for source in TIME_SOURCES if source == stated), "log")
 
     @property
     def raw_angle_unit(self) -> AngleUnit:

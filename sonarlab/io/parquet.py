@@ -14,14 +14,14 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Final, cast, get_args
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
 from sonarlab.angles import apply_mounting
 from sonarlab.errors import LogFormatError
 from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
-from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, TimeSource
+from sonarlab.types import ANGLE_UNITS, TIME_SOURCES, AngleUnit, FieldMapping, Mounting, PingBatch, TimeSource
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -89,16 +89,17 @@ class ParquetLog(Log):
             )
         raw_meta = schema.metadata or {}
         self._meta = {k.decode(errors="replace"): v.decode(errors="replace") for k, v in raw_meta.items()}
-        unit = self._meta.get("raw_angle_unit", "rad")
-        if unit not in get_args(AngleUnit):
+        stated = self._meta.get("raw_angle_unit", "rad")
+        unit = next((known for known in ANGLE_UNITS if known == stated), None)
+        if unit is None:
             raise LogFormatError(
-                f"the table's raw_angle_unit {unit!r} is not one of {', '.join(get_args(AngleUnit))}",
+                f"the table's raw_angle_unit {stated!r} is not one of {', '.join(ANGLE_UNITS)}",
                 path=self.path,
                 hint="fix the file's metadata, or write the table again with sonarlab",
             )
-        self._unit = cast("AngleUnit", unit)
-        source = self._meta.get("time_source", "log")
-        self._time_source = cast("TimeSource", source if source in get_args(TimeSource) else "log")
+        self._unit: AngleUnit = unit
+        source = self._meta.get("time_source")
+        self._time_source: TimeSource = next((known for known in TIME_SOURCES if known == source), "log")
         self._apply_stored(self._meta)
 
     @property
