@@ -570,7 +570,7 @@ def bottom_fit(
         start_ns=start_ns,
         stop_ns=stop_ns,
         half_angle_rad=None if half_angle is None else math.radians(half_angle),
-        quantizer=quantizer,
+        quantizer=quantizer,  # type: ignore[arg-type]
         n_symbols=n_symbols,
         seed=seed,
     )

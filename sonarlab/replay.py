@@ -17,9 +17,18 @@ import numpy as np
 import numpy.typing as npt
 from tqdm import tqdm
 
-from sonarlab.criterion import BottomModel, CriterionOptions, ScanResult, half_counts
+from sonarlab.criterion import (
+    DEFAULT_ALPHA,
+    BottomModel,
+    CriterionOptions,
+    ExcludeRule,
+    ScanResult,
+    half_counts,
+)
 from sonarlab.errors import ConfigError
+from sonarlab.features import FeatureSpec
 from sonarlab.io.base import Log
+from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, Quantizer, QuantizerKind
 from sonarlab.scans import ScanSpan, assemble_scans, scan_spans
 from sonarlab.types import PingBatch, Scan
 
@@ -113,7 +122,13 @@ def fit_bottom(
     start_ns: int | None = None,
     stop_ns: int | None = None,
     half_angle_rad: float | None = None,
-    **fit_options: Any,
+    features: FeatureSpec | None = None,
+    quantizer: Quantizer | QuantizerKind = DEFAULT_KIND,
+    n_symbols: int = DEFAULT_SYMBOLS,
+    seed: int = 0,
+    alpha: float = DEFAULT_ALPHA,
+    exclude: ExcludeRule | None = None,
+    options: CriterionOptions | None = None,
 ) -> BottomModel:
     """Fit the bottom model p1 on a stretch of a log that shows only seabed.
 
@@ -123,18 +138,33 @@ def fit_bottom(
         start_ns: Only pings at or after this time.
         stop_ns: Only pings before this time.
         half_angle_rad: Sector half-width for scan assembly.
-        **fit_options: Passed to :meth:`BottomModel.fit` (``features``, ``quantizer``,
-            ``n_symbols``, ``seed``, ``alpha``, ``options``).
+        features: As for :meth:`BottomModel.fit`.
+        quantizer: As for :meth:`BottomModel.fit`.
+        n_symbols: As for :meth:`BottomModel.fit`.
+        seed: As for :meth:`BottomModel.fit`.
+        alpha: As for :meth:`BottomModel.fit`.
+        exclude: As for :meth:`BottomModel.fit`.
+        options: As for :meth:`BottomModel.fit`.
 
     Returns:
         The model, its provenance naming the log's SHA-256 and the scans used.
 
     Raises:
+        ConfigError: an option is out of range (as for :meth:`BottomModel.fit`).
         ModelError: the stretch holds no pings.
     """
     lo, hi = scans if scans is not None else (None, None)
     chosen = _select(assemble_scans(log.pings(start_ns, stop_ns), half_angle_rad), lo, hi)
-    model = BottomModel.fit(chosen, **fit_options)
+    model = BottomModel.fit(
+        chosen,
+        features=features,
+        quantizer=quantizer,
+        n_symbols=n_symbols,
+        seed=seed,
+        alpha=alpha,
+        exclude=exclude,
+        options=options,
+    )
     provenance = replace(model.provenance, source_sha256=log.sha256(), source_path=str(log.path))
     return replace(model, provenance=provenance)
 

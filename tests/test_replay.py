@@ -52,6 +52,29 @@ def test_fit_on_a_range_of_scans_records_them(logs: tuple[Path, Path]) -> None:
     assert [s.index for s in model.provenance.scans] == [2, 3, 4]
 
 
+def test_fit_bottom_passes_the_fit_settings_on(logs: tuple[Path, Path]) -> None:
+    bottom, _ = logs
+    options = sl.CriterionOptions(divergence="js", min_pings=5)
+    model = fit_bottom(
+        sl.open_log(bottom),
+        scans=(0, 3),
+        half_angle_rad=HALF,
+        quantizer="quantile",
+        n_symbols=4,
+        alpha=2.0,
+        exclude=lambda scan: scan.pings.angle_rad > 0,
+        options=options,
+    )
+    assert (model.n_symbols, model.quantizer.kind, model.alpha, model.options) == (
+        4,
+        "quantile",
+        2.0,
+        options,
+    )
+    assert model.provenance.exclusion == "callable"
+    assert [s.index for s in model.provenance.scans] == [0, 1, 2]
+
+
 def test_replay_of_a_time_window(logs: tuple[Path, Path]) -> None:
     bottom, survey = logs
     model = fit_bottom(sl.open_log(bottom), half_angle_rad=HALF)
