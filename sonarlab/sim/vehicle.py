@@ -115,7 +115,11 @@ class YawRateVehicle:
         cfg = self.config
         out = np.empty((4, n))
         r_max = cfg.max_yaw_rate_rps
-        lag = math.exp(-dt_s / cfg.thruster_tau_s) if cfg.thruster_tau_s > 0 else 0.0
+        tau = cfg.thruster_tau_s
+        lag = math.exp(-dt_s / tau) if tau > 0 else 0.0
+        # The exact mean of the first-order response over a step is
+        # command + (r0 - command) * carry, with a carry that depends on the step alone.
+        carry = (1.0 - lag) * tau / dt_s if tau > 0 else 0.0
         for i in range(n):
             out[:, i] = (self.x, self.y, self.yaw, self.rate)
             if self.t_s + 1e-9 >= self.next_tick_s:
@@ -124,10 +128,7 @@ class YawRateVehicle:
                 self.next_tick_s += 1.0 / cfg.control_rate_hz
             r0 = self.rate
             r1 = self.command + (r0 - self.command) * lag
-            # Exact integral of the first-order response over the step, for the yaw.
-            mean_rate = self.command + (r0 - self.command) * (
-                (1.0 - lag) * cfg.thruster_tau_s / dt_s if cfg.thruster_tau_s > 0 else 0.0
-            )
+            mean_rate = self.command + (r0 - self.command) * carry
             yaw_mid = self.yaw + 0.5 * mean_rate * dt_s
             self.x += cfg.surge_mps * math.cos(yaw_mid) * dt_s
             self.y += cfg.surge_mps * math.sin(yaw_mid) * dt_s
