@@ -178,6 +178,28 @@ def test_label_sets_and_logs_keep_chains_apart(store: LabelStore) -> None:
     assert len(store.labels(None)) == 3
 
 
+def test_labels_are_sorted_by_log_label_set_and_time_history_by_label_set_and_revision(
+    store: LabelStore,
+) -> None:
+    store.add(OTHER, 50, kind="absent", label_set="b")
+    store.add(SHA, 300, side="left", label_set="b", t_start_ns=250, t_end_ns=350)
+    store.add(SHA, 200, side="left", label_set="b")
+    store.add(SHA, 300, side="right", label_set="a", t_start_ns=250, t_end_ns=350)
+    store.add(SHA, 100, side="right", label_set="b")
+    store.add(SHA, 310, side="right", label_set="b")
+    table = store.labels(None)
+    assert list(zip(table["log_sha256"], table["label_set"], table["t_ns"], strict=True)) == [
+        (SHA, "a", 300),
+        (SHA, "b", 100),
+        (SHA, "b", 200),
+        (SHA, "b", 310),
+        (OTHER, "b", 50),
+    ]
+    past = store.history(SHA, 300)
+    assert past["label_set"].tolist() == ["a", "b", "b"]
+    assert past["revision"].tolist() == [4, 2, 6]
+
+
 def test_retraction_leaves_the_scan_unlabelled_until_labelled_again(store: LabelStore) -> None:
     first = store.add(SHA, 1_000, pipe_angle_rad=0.1, t_start_ns=900, t_end_ns=1_100)
     gone = store.retract(SHA, 1_050, note="not a pipe")

@@ -752,9 +752,9 @@ class LabelStore:
 
     # -- reading ---------------------------------------------------------------------------------
 
-    def _rows(self, where: str, params: Sequence[object]) -> list[dict[str, Any]]:
-        # ``where`` is built here from fixed text; values are bound with ?.
-        query = f"SELECT * FROM annotations AS a WHERE {where} ORDER BY a.id"  # noqa: S608
+    def _rows(self, where: str, params: Sequence[object], order: str = "a.id") -> list[dict[str, Any]]:
+        # ``where`` and ``order`` are built here from fixed text; values are bound with ?.
+        query = f"SELECT * FROM annotations AS a WHERE {where} ORDER BY {order}"  # noqa: S608
         with self._translate():
             return [dict(r) for r in self._conn.execute(query, params)]
 
@@ -781,8 +781,7 @@ class LabelStore:
         if label_set is not None:
             where += " AND a.label_set = ?"
             params.append(label_set)
-        rows = self._rows(where, params)
-        rows.sort(key=lambda r: (r["log_sha256"], r["label_set"], r["t_ns"], r["id"]))
+        rows = self._rows(where, params, "a.log_sha256, a.label_set, a.t_ns, a.id")
         return _frame(rows, LABEL_COLUMNS)
 
     def label_sets(self, log_sha256: str | None = None) -> list[str]:
@@ -811,7 +810,7 @@ class LabelStore:
         if label_set is not None:
             where += " AND a.label_set = ?"
             params.append(label_set)
-        rows = self._rows(where, params)
+        rows = self._rows(where, params, "a.label_set, a.id")
         chain_of = chains(rows)
         wanted = {
             chain_of[r["id"]]
@@ -820,7 +819,6 @@ class LabelStore:
             or (r["t_start_ns"] is None and r["t_ns"] == t_ns)
         }
         picked = [r for r in rows if chain_of[r["id"]] in wanted]
-        picked.sort(key=lambda r: (r["label_set"], r["id"]))
         return _frame(picked, HISTORY_COLUMNS)
 
     def revisions(self) -> list[dict[str, Any]]:
