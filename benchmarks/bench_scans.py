@@ -4,11 +4,12 @@ Usage: ``python benchmarks/bench_scans.py [--pings 50000 200000] [--batch 500] [
 
 Builds synthetic sector-scanning pings on the fly (+-30 degrees at 0.9 degrees per ping, 20 Hz,
 with angular jitter, a dwell at each end, a time gap and a few settings changes), in batches of
-``--batch``, and runs :func:`sonarlab.assemble_scans` over them, keeping no scan. For each length
-it prints the throughput (a run without tracing) and the peak of memory allocated while
-assembling (a second run under ``tracemalloc``; the generator makes each batch when asked, so
-the peak is the assembler's buffer plus one batch and one scan). Streaming means the peak stays
-about the same when the log is four times longer.
+``--batch``, and runs :func:`sonarlab.assemble_scans` over them, keeping no scan, and
+:func:`sonarlab.scans.scan_spans` (what replay runs: the same scans as positions, no pings
+gathered). For each length and each it prints the throughput (a run without tracing) and the
+peak of memory allocated while assembling (a second run under ``tracemalloc``; the generator
+makes each batch when asked, so the peak is the assembler's buffer plus one batch and one scan).
+Streaming means the peak stays about the same when the log is four times longer.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from sonarlab.scans import assemble_scans  # noqa: E402
+from sonarlab.scans import assemble_scans, scan_spans  # noqa: E402
 from sonarlab.types import PingBatch  # noqa: E402
 
 if TYPE_CHECKING:
@@ -70,9 +71,10 @@ def batches(n_pings: int, batch: int, width: int) -> Iterator[PingBatch]:
         )
 
 
-def run(n_pings: int, batch: int, width: int) -> tuple[int, int, int]:
+def run(n_pings: int, batch: int, width: int, *, spans: bool = False) -> tuple[int, int, int]:
+    assemble = scan_spans if spans else assemble_scans
     n_scans = n_complete = n_seen = 0
-    for scan in assemble_scans(batches(n_pings, batch, width), math.radians(30)):
+    for scan in assemble(batches(n_pings, batch, width), math.radians(30)):
         n_scans += 1
         n_complete += scan.complete
         n_seen += scan.n_pings
@@ -86,23 +88,25 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=8)
     args = parser.parse_args()
     print(f"sector +-30 deg at 0.9 deg/ping, batches of {args.batch}, {args.width} samples/ping")
-    print(f"{'pings':>8} {'scans':>6} {'complete':>8} {'s':>7} {'pings/s':>10} {'peak MiB':>9}")
+    print(f"{'':>6} {'pings':>8} {'scans':>6} {'complete':>8} {'s':>7} {'pings/s':>10} {'peak MiB':>9}")
     for n in args.pings:
         # Time only the assembly: the same batches are made (and timed) without it.
         t0 = time.perf_counter()
         for _ in batches(n, args.batch, args.width):
             pass
         t_make = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        n_scans, n_complete, _ = run(n, args.batch, args.width)
-        elapsed = time.perf_counter() - t0 - t_make
-        tracemalloc.start()
-        run(n, args.batch, args.width)
-        _, peak = tracemalloc.get_traced_memory()
-        tracemalloc.stop()
-        print(
-            f"{n:>8} {n_scans:>6} {n_complete:>8} {elapsed:>7.2f} {n / elapsed:>10,.0f} {peak / 2**20:>9.2f}"
-        )
+        for name, spans in (("scans", False), ("spans", True)):
+            t0 = time.perf_counter()
+            n_scans, n_complete, _ = run(n, args.batch, args.width, spans=spans)
+            elapsed = time.perf_counter() - t0 - t_make
+            tracemalloc.start()
+            run(n, args.batch, args.width, spans=spans)
+            _, peak = tracemalloc.get_traced_memory()
+            tracemalloc.stop()
+            print(
+                f"{name:>6} {n:>8} {n_scans:>6} {n_complete:>8} {elapsed:>7.2f} {n / elapsed:>10,.0f} "
+                f"{peak / 2**20:>9.2f}"
+            )
 
 
 if __name__ == "__main__":
