@@ -430,8 +430,8 @@ def _label_row(
     sets = sorted(set(inside["label_set"]))
     if len(sets) > 1:
         raise click.ClickException(
-            f"scan {found.index} has labels in {len(sets)} sets ({', '.join(sets)}); "
-            "choose one with --label-set"
+            f"{labels_file}: scan {found.index} of {opened.path} has labels in {len(sets)} sets "
+            f"({', '.join(sets)}); choose one with --label-set"
         )
     return {str(k): v for k, v in inside.iloc[-1].to_dict().items()}
 

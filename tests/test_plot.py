@@ -325,6 +325,24 @@ def test_plot_command_errors(campaign: Campaign, tmp_path: Path) -> None:
     assert "Invalid value for '-n': 0 is not in the range x>=1" in out
 
 
+def test_plot_scan_with_two_label_sets_in_the_scan(campaign: Campaign, tmp_path: Path) -> None:
+    import sonarlab as sl
+    from sonarlab.labels import LabelStore
+    from tests.test_criterion import HALF
+
+    log = sl.open_log(campaign.surveys[0])
+    scan = next(s for s in sl.assemble_scans(log.pings(), HALF) if s.index == 1)
+    store_path = tmp_path / "two-sets.db"
+    with LabelStore(store_path) as store:
+        store.add(log.sha256(), scan.t_start_ns, pipe_angle_rad=0.1, label_set="alice")
+        store.add(log.sha256(), scan.t_end_ns, pipe_angle_rad=0.2, label_set="bob")
+    args = ["plot", "scan", str(campaign.surveys[0]), "--scan", "1", "--half-angle", str(math.degrees(HALF))]
+    out = run_cli(*args, "--labels", str(store_path), "-o", str(tmp_path / "s.png"), ok=False)
+    assert f"{store_path}: scan 1 of {campaign.surveys[0]} has labels in 2 sets (alice, bob)" in out
+    assert "choose one with --label-set" in out
+    run_cli(*args, "--labels", str(store_path), "--label-set", "bob", "-o", str(tmp_path / "s.png"))
+
+
 def test_plot_track_of_a_simulated_log(tmp_path: Path) -> None:
     from sonarlab.io.writers import write_pings
 
