@@ -494,7 +494,7 @@ def _scene(p: Mapping[str, Any]) -> Scene:
         path,
         length_m=p["pipe_length_m"],
         turn_at_m=p["turn_at_m"],
-        turn_direction=1 if p["turn_direction"] >= 0 else -1,
+        turn_direction=p["turn_direction"],  # +1 or -1: simulate() refuses 0
         turn_radius_m=p["turn_radius_m"],
         curve_amplitude_m=p["curve_amplitude_m"],
         curve_wavelength_m=p["curve_wavelength_m"],
@@ -718,6 +718,17 @@ def _open_loop(
     rng: np.random.Generator,
 ) -> SimRun:
     t_s = np.arange(n_pings) / sonar.ping_rate_hz
+    pings, (x, y, z, yaw, alt) = _open_loop_pings(p, scene, sonar, t_s, rng)
+    rate = np.gradient(yaw, t_s)  # n_pings >= 2 sweeps: simulate() checks it
+    track = _track(scene, pings.t_ns, x, y, yaw, rate, alt, None)
+    truth = _truth(scene, sonar, x, y, z, yaw, pings.t_ns)
+    return SimRun(name, seed, p, pings, track, truth, scene.pipe_xy)
+
+
+def _open_loop_pings(
+    p: Mapping[str, Any], scene: Scene, sonar: SonarConfig, t_s: FloatArray, rng: np.random.Generator
+) -> tuple[PingBatch, tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]]:
+    """The pings of an open-loop pass at times ``t_s`` (s), and the sonar's ``x, y, z, yaw, altitude``."""
     x, y, yaw = open_loop_path(
         t_s,
         surge_mps=p["surge_mps"],
@@ -728,13 +739,9 @@ def _open_loop(
     )
     alt = _altitude(p, t_s)
     z = scene.seabed_z(x, y) + alt
-    angle = sweep_angles(n_pings, sonar)
-    inten = synthesize(scene, sonar, x, y, z, yaw, angle, rng)
-    pings = _batch(sonar, 0, angle, inten)
-    rate = np.gradient(yaw, t_s) if n_pings > 1 else np.zeros(n_pings)
-    track = _track(scene, pings.t_ns, x, y, yaw, rate, alt, None)
-    truth = _truth(scene, sonar, x, y, z, yaw, pings.t_ns)
-    return SimRun(name, seed, p, pings, track, truth, scene.pipe_xy)
+    angle = sweep_angles(len(t_s), sonar)
+    pings = _batch(sonar, 0, angle, synthesize(scene, sonar, x, y, z, yaw, angle, rng))
+    return pings, (x, y, z, yaw, alt)
 
 
 def _closed_loop(
@@ -810,8 +817,9 @@ def _fit_model(p: Mapping[str, Any], fit_seq: np.random.SeedSequence) -> BottomM
     scene = _scene(q)
     sonar = _sonar(q)
     n = _n_pings(p, "fit_duration_s", sonar, " for the bottom-only pass")
-    run = _open_loop("bottom-only", 0, q, scene, sonar, n, np.random.default_rng(fit_seq))
-    return BottomModel.fit(assemble_scans(iter([run.pings])), n_symbols=q["n_symbols"])
+    t_s = np.arange(n) / sonar.ping_rate_hz
+    pings, _ = _open_loop_pings(q, scene, sonar, t_s, np.random.default_rng(fit_seq))
+    return BottomModel.fit(assemble_scans(iter([pings])), n_symbols=q["n_symbols"])
 
 
 def _results_frame(results: list[ScanResult]) -> pd.DataFrame:
