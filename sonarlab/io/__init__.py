@@ -20,7 +20,7 @@ from sonarlab.io import mcap as mcap_reader
 from sonarlab.io import parquet as parquet_reader
 from sonarlab.io import pingviewer as pingviewer_reader
 from sonarlab.io import rosbag as rosbag_reader
-from sonarlab.io.base import Log, file_sha256
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log, file_sha256
 from sonarlab.io.extra import extra_topics, read_extra
 from sonarlab.types import FieldMapping, LogFormat, Mounting
 
@@ -113,7 +113,7 @@ def open_log(
     topic: str | None = None,
     mounting: Mounting | Mapping[str, Any] | str | None = None,
     mapping: FieldMapping | Mapping[str, Any] | None = None,
-    speed_of_sound: float = 1500.0,
+    speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
     *,
     progress: bool = False,
 ) -> Log:
@@ -121,13 +121,16 @@ def open_log(
 
     Args:
         path: The log file, or a ROS2 bag folder (its ``.db3`` file works too).
-        topic: The topic to read, for containers that hold several (ignored by CSV).
+        topic: The topic to read, for containers that hold several (MCAP, bags; ignored by CSV,
+            Parquet and Ping Viewer logs, which hold one stream).
         mounting: How device angles map to the scan convention (0 = sonar axis, + = starboard):
-            a :class:`Mounting`, a dict, or ``"zero=200,direction=1,unit=grad"``. When None, a
-            mounting stored in the log (sonarlab's own CSV) is used, else zero 0, direction +1.
+            a :class:`Mounting`, a dict, or ``"zero=200,direction=1,unit=grad"``. When None, the
+            mounting a log written by sonarlab stores is used, else zero 0, direction +1.
         mapping: Where a ping's parts are, for CSVs and message types without a built-in
             adapter: a :class:`FieldMapping` or a dict with its keys.
-        speed_of_sound: m/s, used where ranges derive from sample times.
+        speed_of_sound: m/s, used where ranges derive from sample times; left at the default
+            (:data:`~sonarlab.io.base.DEFAULT_SPEED_OF_SOUND`), the value a sonarlab-written log
+            stores wins.
         progress: Show a progress bar on stderr while reading.
 
     Returns:

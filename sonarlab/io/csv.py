@@ -39,7 +39,7 @@ from tqdm import tqdm
 from sonarlab._version import __version__
 from sonarlab.angles import apply_mounting
 from sonarlab.errors import LogFormatError, MappingError
-from sonarlab.io.base import Log
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
 from sonarlab.types import (
     ANGLE_UNITS,
     TIME_SOURCES,
@@ -152,7 +152,7 @@ class CsvLog(Log):
         mounting: Mounting | None = None,
         mapping: FieldMapping | None = None,
         topic: str | None = None,
-        speed_of_sound: float = 1500.0,
+        speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
         progress: bool = False,
         chunk_bytes: int = DEFAULT_CHUNK_BYTES,
     ) -> None:

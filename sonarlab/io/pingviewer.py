@@ -98,7 +98,7 @@ from tqdm import tqdm
 
 from sonarlab.angles import apply_mounting
 from sonarlab.errors import ConfigError, LogFormatError
-from sonarlab.io.base import Log
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
 from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, TimeSource, TopicInfo
 
 __all__ = [
@@ -289,7 +289,7 @@ class PingViewerLog(Log):
         mounting: Mounting | None = None,
         mapping: FieldMapping | None = None,
         topic: str | None = None,
-        speed_of_sound: float = 1500.0,
+        speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
         progress: bool = False,
         chunk_bytes: int = DEFAULT_CHUNK_BYTES,
     ) -> None:

@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from sonarlab.errors import ConfigError
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND
 from sonarlab.io.csv import write_csv
 from sonarlab.io.extra import Extra, check_topics, read_all, write_sidecar
 from sonarlab.types import Mounting, PingBatch, TimeSource
@@ -72,7 +73,7 @@ def write_pings(
     dialect: Dialect = "ros2",
     storage: Storage = "sqlite3",
     topic: str = "/sonar",
-    speed_of_sound: float = 1500.0,
+    speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
     extra: Extra | None = None,
 ) -> int:
     """Write pings to ``path`` in any format sonarlab reads.
