@@ -137,11 +137,7 @@ def kl_divergence(v: npt.ArrayLike, p: npt.ArrayLike) -> FloatArray:
     Returns:
         The divergence(s) in nats, shape of the broadcast without the last axis.
     """
-    vv = np.asarray(v, dtype=np.float64)
-    pp = np.asarray(p, dtype=np.float64)
-    return np.asarray(
-        _xlogy_ratio(vv, np.broadcast_to(pp, np.broadcast_shapes(vv.shape, pp.shape))).sum(axis=-1)
-    )
+    return divergence(v, p, "kl")
 
 
 def divergence(v: npt.ArrayLike, p: npt.ArrayLike, kind: Divergence = "kl") -> FloatArray:
