@@ -81,7 +81,8 @@ def simulate(
     SCENARIO is one of straight, right-angle, seafloor-change (closed-loop tracking with the
     criterion, the paper's Figs. 10-15), survey (a manually driven pass along a pipe) and
     bottom-only (seabed without pipe, for fitting p1). The log holds the pings; the per-scan
-    truth and the vehicle track travel on the /sonarlab/truth and /sonarlab/track streams.
+    truth, the vehicle track and the pipe's axis travel on the /sonarlab/truth, /sonarlab/track
+    and /sonarlab/pipe streams.
 
     \b
     Example:

@@ -446,7 +446,7 @@ class SimRun:
         return out
 
     def write(self, path: str | Path, format: WriteFormat | None = None) -> int:  # noqa: A002
-        """Write the pings with the truth and track streams, in any writer format.
+        """Write the pings with the truth, track and pipe streams (:meth:`extra`), in any writer format.
 
         Args:
             path: Output file (a folder for a ROS2 bag); the suffix chooses the format.
