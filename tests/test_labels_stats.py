@@ -4,7 +4,7 @@ import math
 from pathlib import Path
 
 from sonarlab.labels import LabelStore
-from sonarlab.labels.stats import agreement, counts
+from sonarlab.labels.stats import agreement, counts, pair_labels
 
 SHA = "ab" * 32
 
@@ -52,3 +52,25 @@ def test_counts_of_no_labels(tmp_path: Path) -> None:
         table = counts(store.labels(None))
     assert table.empty
     assert list(table.columns)[:4] == ["log_sha256", "label_set", "annotator", "n_labels"]
+
+
+def test_pairs_match_by_bounds_either_way_per_log_and_use_each_label_once(tmp_path: Path) -> None:
+    other = "cd" * 32
+    with LabelStore(tmp_path / "labels.db") as store:
+        store.add(SHA, 150, side="left", t_start_ns=100, t_end_ns=199, label_set="a")  # a0
+        store.add(SHA, 300, side="left", label_set="a")  # a1: no bounds
+        store.add(SHA, 500, side="left", label_set="a")  # a2: nothing in b
+        store.add(other, 150, side="left", label_set="a")  # a3: another log
+        store.add(SHA, 120, side="right", label_set="b")  # b0: inside a0's bounds
+        store.add(SHA, 170, side="right", label_set="b")  # b1: inside a0's too, a0 is taken
+        store.add(SHA, 320, side="right", t_start_ns=250, t_end_ns=350, label_set="b")  # b2: holds a1
+        store.add(other, 151, side="right", label_set="b")  # b3: same time only on the same log
+        store.add(other, 150, side="right", label_set="b")  # b4: a3's time, on its log
+        labels = store.labels(None)
+    a = labels[labels["label_set"] == "a"].reset_index(drop=True)
+    b = labels[labels["label_set"] == "b"].reset_index(drop=True)
+    a_times = list(zip(a["log_sha256"], a["t_ns"], strict=True))
+    b_times = list(zip(b["log_sha256"], b["t_ns"], strict=True))
+    pairs = [(a_times[i], b_times[j]) for i, j in pair_labels(a, b)]
+    assert pairs == [((SHA, 150), (SHA, 120)), ((SHA, 300), (SHA, 320)), ((other, 150), (other, 150))]
+    assert pair_labels(a, b.iloc[:0]) == []

@@ -15,11 +15,14 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
+import numpy.typing as npt
 
 if TYPE_CHECKING:
     import pandas as pd
 
 __all__ = ["Agreement", "agreement", "counts", "pair_labels"]
+
+IntArray = npt.NDArray[np.int64]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,12 +79,24 @@ def counts(labels: pd.DataFrame) -> pd.DataFrame:
     return table.reset_index()
 
 
-def _sign(kind: object, angle: float, side: object) -> int:
-    if kind == "pipe_angle" and math.isfinite(angle):
-        return int(np.sign(angle))
-    if kind == "side_only":
-        return {"left": -1, "right": 1}.get(str(side), 0)
-    return 0
+def _signs(frame: pd.DataFrame) -> npt.NDArray[np.int64]:
+    """The sign of each label: that of a finite pipe angle, -1/+1 for a left/right side, else 0."""
+    kind = frame["kind"].to_numpy(dtype=object)
+    angle = frame["pipe_angle_rad"].to_numpy(dtype=np.float64)
+    side = frame["side"].to_numpy(dtype=object)
+    finite = np.isfinite(angle)
+    by_angle = np.sign(np.where(finite, angle, 0.0)).astype(np.int64)
+    by_side = (side == "right").astype(np.int64) - (side == "left").astype(np.int64)
+    return np.where((kind == "pipe_angle") & finite, by_angle, np.where(kind == "side_only", by_side, 0))
+
+
+def _extents(frame: pd.DataFrame) -> tuple[IntArray, IntArray, IntArray]:
+    """``(t_ns, lo, hi)`` of each label: its stored bounds, or ``[t_ns, t_ns]`` without them."""
+    t = frame["t_ns"].to_numpy(dtype=np.int64)
+    unbounded = (frame["t_start_ns"].isna() | frame["t_end_ns"].isna()).to_numpy()
+    lo = np.where(unbounded, t, frame["t_start_ns"].to_numpy(dtype=np.int64, na_value=0))
+    hi = np.where(unbounded, t, frame["t_end_ns"].to_numpy(dtype=np.int64, na_value=0))
+    return t, lo, hi
 
 
 def pair_labels(a: pd.DataFrame, b: pd.DataFrame) -> list[tuple[int, int]]:
@@ -89,33 +104,25 @@ def pair_labels(a: pd.DataFrame, b: pd.DataFrame) -> list[tuple[int, int]]:
 
     Each label of ``a`` pairs with at most one of ``b`` (the first that matches, in time order).
     """
-    import pandas as pd  # noqa: PLC0415
-
-    pairs: list[tuple[int, int]] = []
-    used: set[int] = set()
+    ta, lo_a, hi_a = _extents(a)
+    tb, lo_b, hi_b = _extents(b)
+    used = np.zeros(len(b), dtype=bool)
     b_by_log: dict[str, list[int]] = {}
     for j, sha in enumerate(b["log_sha256"]):
         b_by_log.setdefault(str(sha), []).append(j)
-
-    def extent(frame: pd.DataFrame, i: int) -> tuple[int, int]:
-        start, end = frame["t_start_ns"].iloc[i], frame["t_end_ns"].iloc[i]
-        t = int(frame["t_ns"].iloc[i])
-        if pd.isna(start) or pd.isna(end):
-            return t, t
-        return int(start), int(end)
-
+    candidates = {sha: np.array(js, dtype=np.int64) for sha, js in b_by_log.items()}
+    pairs: list[tuple[int, int]] = []
     for i, sha in enumerate(a["log_sha256"]):
-        ta = int(a["t_ns"].iloc[i])
-        lo_a, hi_a = extent(a, i)
-        for j in b_by_log.get(str(sha), []):
-            if j in used:
-                continue
-            tb = int(b["t_ns"].iloc[j])
-            lo_b, hi_b = extent(b, j)
-            if lo_b <= ta <= hi_b or lo_a <= tb <= hi_a:
-                pairs.append((i, j))
-                used.add(j)
-                break
+        js = candidates.get(str(sha))
+        if js is None:
+            continue
+        match = ~used[js] & (
+            ((lo_b[js] <= ta[i]) & (ta[i] <= hi_b[js])) | ((lo_a[i] <= tb[js]) & (tb[js] <= hi_a[i]))
+        )
+        if match.any():
+            j = int(js[np.argmax(match)])
+            pairs.append((i, j))
+            used[j] = True
     return pairs
 
 
@@ -130,18 +137,23 @@ def agreement(labels: pd.DataFrame, set_a: str, set_b: str) -> Agreement:
     a = labels[labels["label_set"] == set_a].reset_index(drop=True)
     b = labels[labels["label_set"] == set_b].reset_index(drop=True)
     pairs = pair_labels(a, b)
-    signed = same = mismatch = 0
-    diffs: list[float] = []
-    for i, j in pairs:
-        ka, kb = a["kind"].iloc[i], b["kind"].iloc[j]
-        angle_a, angle_b = float(a["pipe_angle_rad"].iloc[i]), float(b["pipe_angle_rad"].iloc[j])
-        sa = _sign(ka, angle_a, a["side"].iloc[i])
-        sb = _sign(kb, angle_b, b["side"].iloc[j])
-        mismatch += ka != kb
-        if sa and sb:
-            signed += 1
-            same += sa == sb
-        if ka == kb == "pipe_angle":
-            diffs.append(angle_a - angle_b)
-    rms = math.sqrt(float(np.mean(np.square(diffs)))) if diffs else math.nan
-    return Agreement(set_a, set_b, len(pairs), signed, same, len(diffs), rms, mismatch)
+    i = np.array([p[0] for p in pairs], dtype=np.int64)
+    j = np.array([p[1] for p in pairs], dtype=np.int64)
+    kind_a, kind_b = a["kind"].to_numpy(dtype=object)[i], b["kind"].to_numpy(dtype=object)[j]
+    sign_a, sign_b = _signs(a)[i], _signs(b)[j]
+    signed = (sign_a != 0) & (sign_b != 0)
+    both_angles = (kind_a == "pipe_angle") & (kind_b == "pipe_angle")
+    diffs = (
+        a["pipe_angle_rad"].to_numpy(dtype=np.float64)[i] - b["pipe_angle_rad"].to_numpy(dtype=np.float64)[j]
+    )[both_angles]
+    rms = math.sqrt(float(np.mean(np.square(diffs)))) if diffs.size else math.nan
+    return Agreement(
+        set_a,
+        set_b,
+        len(pairs),
+        int(signed.sum()),
+        int((signed & (sign_a == sign_b)).sum()),
+        int(diffs.size),
+        rms,
+        int((kind_a != kind_b).sum()),
+    )
