@@ -54,6 +54,13 @@ def test_nan_becomes_null_and_a_missing_stream_lists_the_others(tmp_path: Path) 
         read_extra(out, "/nope")
 
 
+def test_numpy_values_in_a_record_become_json_numbers_and_lists(tmp_path: Path) -> None:
+    out = tmp_path / "run.csv"
+    record = {"angle": np.float32(0.5), "n": np.int64(3), "profile": np.array([1.0, np.nan, 2.5])}
+    write_pings(out, [make_batch(3, 4)], extra={"/truth": [(T0, record)]})
+    assert read_extra(out, "/truth") == [(T0, {"angle": 0.5, "n": 3, "profile": [1.0, None, 2.5]})]
+
+
 def test_an_extra_stream_may_not_take_the_pings_topic(tmp_path: Path) -> None:
     for name in ("a.csv", "a.mcap", "a.bag"):
         with pytest.raises(ValueError, match="has the pings' topic"):

@@ -43,7 +43,7 @@ def sidecar_path(path: str | Path) -> Path:
 
 
 def dumps(record: Mapping[str, Any]) -> str:
-    """One record as compact JSON; NaN and infinities become null (JSON has no such numbers)."""
+    """One record as compact JSON; numpy values become numbers and lists, NaN and infinities null."""
     return json.dumps(_clean(record), separators=(",", ":"), sort_keys=True, allow_nan=False)
 
 
@@ -54,8 +54,8 @@ def _clean(value: Any) -> Any:
         return {str(k): _clean(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
         return [_clean(v) for v in value]
-    if hasattr(value, "item"):  # numpy scalars
-        return _clean(value.item())
+    if hasattr(value, "tolist"):  # numpy scalars and arrays
+        return _clean(value.tolist())
     return value
 
 
