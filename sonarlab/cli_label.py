@@ -381,9 +381,13 @@ def stats_cmd(
         click.echo(f"{len(labels)} labels of {labels['log_sha256'].nunique()} logs")
     if compare:
         a, b = compare
+        sets = sorted(set(labels["label_set"]))
         for name in (a, b):
-            if labels.empty or not (labels["label_set"] == name).any():
-                raise click.ClickException(f"{store_path}: no current labels in label set {name!r}")
+            if name not in sets:
+                raise click.ClickException(
+                    f"{store_path}: no current labels in label set {name!r}; "
+                    + (f"compare two of {', '.join(sets)}" if sets else "the store has no current labels")
+                )
         result = agreement(labels, a, b)
         click.echo(f"\n{a} vs {b}: {result.n_pairs} scans labelled in both")
         if result.n_signed:

@@ -100,7 +100,7 @@ def test_errors_are_one_line(tmp_path: Path) -> None:
     with LabelStore(store) as s:
         s.add("ab" * 32, 1, side="left")
     out = run("label", "stats", "--store", str(store), "--compare", "default", "nope", ok=False)
-    assert "no current labels in label set 'nope'" in out
+    assert "no current labels in label set 'nope'; compare two of default" in out
     conn = sqlite3.connect(store)
     conn.execute("INSERT INTO schema_migrations VALUES (99, 'future', 'x', 'x')")
     conn.commit()
