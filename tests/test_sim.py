@@ -665,3 +665,13 @@ def test_parse_params_types_the_text() -> None:
     assert got == {"duration_s": 30.0, "n_samples": 200, "closed_loop": False}
     with pytest.raises(ConfigError, match=r"--set n_samples=many: not a whole number"):
         parse_params("survey", {"n_samples": "many"})
+    with pytest.raises(
+        ConfigError, match=r"--set n_samples=2\.5: not a whole number .*; write it like --set n_samples=500$"
+    ):
+        parse_params("survey", {"n_samples": "2.5"})
+    with pytest.raises(ConfigError, match=r"--set kp=fast: not a number .*; write it like --set kp=0\.64$"):
+        parse_params("straight", {"kp": "fast"})
+    with pytest.raises(
+        ConfigError, match=r"--set closed_loop=maybe: not true or false; write --set closed_loop=true or"
+    ):
+        parse_params("survey", {"closed_loop": "maybe"})

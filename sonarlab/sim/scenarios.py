@@ -344,7 +344,9 @@ def parse_params(scenario: str, items: Mapping[str, str]) -> dict[str, float | i
         if kind is bool:
             low = text.strip().lower()
             if low not in ("true", "false", "1", "0", "yes", "no"):
-                raise ConfigError(f"--set {key}={text}: not true or false")
+                raise ConfigError(
+                    f"--set {key}={text}: not true or false", hint=f"write --set {key}=true or {key}=false"
+                )
             value = low in ("true", "1", "yes")
         elif kind is str:
             value = text.strip()
@@ -353,7 +355,10 @@ def parse_params(scenario: str, items: Mapping[str, str]) -> dict[str, float | i
                 value = int(text) if kind is int else float(text)
             except ValueError:
                 what = "a whole number" if kind is int else "a number"
-                raise ConfigError(f"--set {key}={text}: not {what} ({param.help})") from None
+                raise ConfigError(
+                    f"--set {key}={text}: not {what} ({param.help})",
+                    hint=f"write it like --set {key}={param.default}",
+                ) from None
         out[key] = value
     return out
 
