@@ -997,10 +997,18 @@ class BottomModel:
         }
 
     def save(self, path: str | os.PathLike[str]) -> None:
-        """Write the model as JSON (atomically: a temporary file renamed over ``path``)."""
+        """Write the model as JSON (atomically: a temporary file renamed over ``path``).
+
+        Raises:
+            OSError: the file cannot be written there (``FileNotFoundError`` when its folder does
+                not exist); ``filename`` is ``path``, not the temporary file's.
+        """
         target = Path(path)
         text = json.dumps(self.to_dict(), indent=1, allow_nan=False) + "\n"
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+        try:
+            fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
+        except OSError as err:  # name the file the caller asked for, not a hidden temporary one
+            raise type(err)(err.errno, err.strerror, str(target)) from err
         try:
             with os.fdopen(fd, "w", encoding="utf-8") as f:
                 f.write(text)

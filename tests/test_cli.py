@@ -155,6 +155,10 @@ def test_pings_export_csv_and_parquet(tmp_path: Path) -> None:
         (["info", str(EXPORT), "--mounting", "zero=2,direction=3"], "must be 1 or -1"),
         (["info", str(EXPORT), "--map", "angel=x"], "unknown mapping key 'angel'"),
         (["pings", str(DEMO), "-o", "x.xlsx"], "cannot tell the output format"),
+        (
+            ["bottom", "fit", str(DEMO), "--scans", "0:4", "-o", "no-such-folder/b.json"],
+            "no-such-folder/b.json: no such file or folder; check the path",
+        ),
     ],
 )
 def test_errors_are_one_clear_line(args: list[str], expected: str) -> None:

@@ -703,6 +703,14 @@ def test_saved_adapted_model_keeps_its_count(tmp_path: Path, model: BottomModel)
     assert BottomModel.load(tmp_path / "a.json").provenance.n_adaptations == 1
 
 
+def test_saving_into_a_missing_folder_names_the_model_file(tmp_path: Path, model: BottomModel) -> None:
+    target = tmp_path / "no-such-folder" / "bottom.json"
+    with pytest.raises(FileNotFoundError, match=r"No such file or directory") as caught:
+        model.save(target)
+    assert caught.value.filename == str(target)
+    assert not target.parent.exists()
+
+
 def test_load_missing_file_stays_builtin(tmp_path: Path) -> None:
     with pytest.raises(FileNotFoundError):
         BottomModel.load(tmp_path / "none.json")
