@@ -336,12 +336,7 @@ def _metrics_frame(ev: Evaluation, divergence: str, side_by_side: pd.DataFrame |
         "divergence": divergence,
         "low_deg": math.nan,
         "high_deg": math.nan,
-        "n_evaluated": ev.n_evaluated,
-        "n_correct": ev.n_correct,
-        "agreement": ev.agreement,
-        "ci_low": ev.ci_low,
-        "ci_high": ev.ci_high,
-        "spearman": ev.spearman,
+        **ev.stats(),
     }
     bins = ev.by_angle.rename(columns={"bin": "scope"}).assign(divergence=divergence, spearman=math.nan)
     parts = [pd.DataFrame([overall]), bins]

@@ -203,6 +203,21 @@ class Evaluation:
         """Evaluable scans with the wrong sign."""
         return self.n_evaluated - self.n_correct
 
+    def stats(self) -> dict[str, Any]:
+        """The sign-agreement numbers as the summaries of :func:`compare`, the CLI and the report show them.
+
+        In this order: ``n_evaluated``, ``n_correct`` (ints), ``agreement``, ``ci_low``,
+        ``ci_high`` (fractions in [0, 1], NaN when nothing was evaluable) and ``spearman``.
+        """
+        return {
+            "n_evaluated": self.n_evaluated,
+            "n_correct": self.n_correct,
+            "agreement": self.agreement,
+            "ci_low": self.ci_low,
+            "ci_high": self.ci_high,
+            "spearman": self.spearman,
+        }
+
     def reasons(self) -> dict[str, int]:
         """How many scans have each :data:`Reason`, in the order of :data:`REASONS` (zeros left out)."""
         counts = self.joined["reason"].value_counts()
@@ -542,18 +557,7 @@ def compare(
     rows = []
     for name, frame in results.items():
         ev = evaluate(frame, labels, **evaluate_options)
-        rows.append(
-            {
-                "name": name,
-                "n_evaluated": ev.n_evaluated,
-                "n_correct": ev.n_correct,
-                "agreement": ev.agreement,
-                "ci_low": ev.ci_low,
-                "ci_high": ev.ci_high,
-                "spearman": ev.spearman,
-                "n_no_eps": int((ev.joined["reason"] == "no_eps").sum()),
-            }
-        )
+        rows.append({"name": name, **ev.stats(), "n_no_eps": int((ev.joined["reason"] == "no_eps").sum())})
     return pd.DataFrame(
         rows,
         columns=[

@@ -302,6 +302,24 @@ def test_compare_side_by_side() -> None:
     assert list(table["n_correct"]) == [3, 1]
     assert list(table["n_evaluated"]) == [3, 2]
     assert list(table["n_no_eps"]) == [0, 1]
+    kl = evaluate(results([0.1, -0.1, 0.3]), lab)
+    assert list(table.columns[1:-1]) == list(kl.stats())
+    assert table.iloc[0, 1:-1].to_dict() == kl.stats()
+
+
+def test_stats_are_the_agreement_numbers() -> None:
+    lab = labels([(at(k), "pipe_angle", a, None) for k, a in enumerate([5.0, -5.0, 7.0, 9.0])])
+    ev = evaluate(results([0.1, 0.2, 0.3, 0.4]), lab)
+    assert ev.stats() == {
+        "n_evaluated": 4,
+        "n_correct": 3,
+        "agreement": 0.75,
+        "ci_low": ev.ci_low,
+        "ci_high": ev.ci_high,
+        "spearman": ev.spearman,
+    }
+    assert (ev.ci_low, ev.ci_high) == wilson_interval(3, 4)
+    assert {k: ev.to_dict()[k] for k in ev.stats()} == ev.stats()
 
 
 # -- on a real replay, and the command ---------------------------------------------------------
