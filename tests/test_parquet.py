@@ -127,3 +127,29 @@ def test_the_stored_time_source_is_kept_and_a_bad_angle_unit_is_a_clear_error(tm
         r".*write the table again",
     ):
         sl.open_log(out)
+
+
+@pytest.mark.parametrize("stated", [3, 5])
+def test_a_ping_whose_intensities_do_not_match_n_samples_is_skipped(tmp_path: Path, stated: int) -> None:
+    good = tmp_path / "good.parquet"
+    batch = make_batch(6, 5)
+    write_parquet(good, [batch])
+    table = pq.read_table(good)
+    counts = table.column("n_samples").to_pylist()
+    lists = table.column("intensities").to_pylist()
+    counts[1], lists[1] = stated, [1.0, 2.0, 3.0, 4.0]  # 4 values: neither 3 nor 5
+    field = table.schema.field("n_samples")
+    table = table.set_column(table.schema.get_field_index("n_samples"), field, pa.array(counts, field.type))
+    field = table.schema.field("intensities")
+    table = table.set_column(table.schema.get_field_index("intensities"), field, pa.array(lists, field.type))
+    out = tmp_path / "wrong.parquet"
+    pq.write_table(table, out)
+    log = sl.open_log(out)
+    with pytest.warns(
+        sl.DataWarning, match=rf"the first, ping 1, says {stated} and holds 4\); they are skipped"
+    ):
+        got = sl.PingBatch.concat(list(log.pings()))
+    keep = np.arange(6) != 1
+    np.testing.assert_array_equal(got.t_ns, batch.t_ns[keep])
+    np.testing.assert_array_equal(got.n_samples, batch.n_samples[keep])
+    assert [(p.kind, p.count) for p in log.problems] == [("corrupt", 1)]

@@ -6,8 +6,9 @@ The table (see :func:`sonarlab.io.writers.write_parquet`) has one row per ping: 
 unit, the time source, the mounting and the provenance are in the file's key-value metadata.
 The reader streams row group by row group with pyarrow; a row group that cannot be decoded is
 skipped and reported, and the next ones are read; so is a row whose ``t_ns``, ``raw_angle`` or
-``n_samples`` is empty (null). Parquet keeps its index at the end of the file, so a file cut short
-has no index left and cannot be read at all: that is a clear error.
+``n_samples`` is empty (null), or whose ``intensities`` do not hold ``n_samples`` values. Parquet
+keeps its index at the end of the file, so a file cut short has no index left and cannot be read
+at all: that is a clear error.
 """
 
 from __future__ import annotations
@@ -140,22 +141,39 @@ class ParquetLog(Log):
                 offset += record.num_rows
 
     def _complete(self, record: pa.RecordBatch, group: int, offset: int) -> pa.RecordBatch:
-        """The rows that have a time, an angle and a sample count; the others are reported."""
+        """The rows that are whole pings; the others are reported and left out.
+
+        A ping needs a time, an angle and a sample count, and its ``intensities`` must hold as
+        many values as ``n_samples`` says: fewer would have to be invented, more would be values
+        past the ping's samples.
+        """
         import pyarrow as pa  # noqa: PLC0415
 
         empty = {name: record.column(name).is_null().to_numpy(zero_copy_only=False) for name in REQUIRED}
         bad = np.logical_or.reduce(list(empty.values()))
-        if not bad.any():
+        stated = np.asarray(record.column("n_samples").to_numpy(zero_copy_only=False), dtype=np.float64)
+        held = np.diff(np.asarray(record.column("intensities").offsets.to_numpy(), dtype=np.int64))
+        wrong = ~bad & (stated != held)
+        if not (bad.any() or wrong.any()):
             return record
-        first = int(np.argmax(bad))
-        lacking = ", ".join(name for name, mask in empty.items() if mask.any())
-        self._problem(
-            "corrupt",
-            f"{int(bad.sum())} ping(s) of row group {group} have an empty {lacking} (the first is ping "
-            f"{offset + first}); they are skipped",
-            count=int(bad.sum()),
-        )
-        return record.filter(pa.array(~bad))
+        if bad.any():
+            lacking = ", ".join(name for name, mask in empty.items() if mask.any())
+            self._problem(
+                "corrupt",
+                f"{int(bad.sum())} ping(s) of row group {group} have an empty {lacking} (the first is "
+                f"ping {offset + int(np.argmax(bad))}); they are skipped",
+                count=int(bad.sum()),
+            )
+        if wrong.any():
+            first = int(np.argmax(wrong))
+            self._problem(
+                "corrupt",
+                f"{int(wrong.sum())} ping(s) of row group {group} hold another number of intensities "
+                f"than their n_samples (the first, ping {offset + first}, says {stated[first]:g} and "
+                f"holds {held[first]}); they are skipped",
+                count=int(wrong.sum()),
+            )
+        return record.filter(pa.array(~(bad | wrong)))
 
     def _batch(self, record: pa.RecordBatch) -> PingBatch:
         def column(name: str, dtype: Any) -> np.ndarray[Any, Any]:
@@ -180,7 +198,7 @@ class ParquetLog(Log):
             angle_rad=apply_mounting(raw, self._unit, self.mounting),
             range_start_m=column("range_start_m", np.float32),
             range_step_m=column("range_step_m", np.float32),
-            n_samples=np.minimum(column("n_samples", np.int32), lengths.astype(np.int32)),
+            n_samples=lengths.astype(np.int32),  # as n_samples says: _complete checked it
             intensities=inten,
             raw_angle_unit=self._unit,
             gain=column("gain", np.float32) if "gain" in names else None,
