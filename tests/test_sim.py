@@ -562,6 +562,11 @@ def test_unknown_parameter_lists_the_valid_keys() -> None:
         ("altitude_amplitude_m", 2.5, r"comes down to -0\.5 m above the seabed"),
         ("max_range_m", 2.0, r"up to 2\.4 m away.* beyond max_range_m=2: the pings would hold no echo"),
         ("ping_rate_hz", 200.0, r"ping_rate_hz=200 is faster than the echoes return.*9\.33 ms"),
+        (
+            "half_angle_deg",
+            1.0,
+            r"the sector holds only 2 head steps; widen half_angle_deg or shorten step_deg \(at least 4",
+        ),
     ],
 )
 def test_bad_parameter_values(key: str, value: object, message: str) -> None:
