@@ -944,7 +944,6 @@ def chains(rows: Sequence[Mapping[str, Any]]) -> dict[int, int]:
 
 def _frame(rows: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> pd.DataFrame:
     """Revisions as a frame with the dtypes the store promises."""
-    import numpy as np  # noqa: PLC0415
     import pandas as pd  # noqa: PLC0415
 
     data: dict[str, Any] = {}

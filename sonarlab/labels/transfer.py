@@ -27,7 +27,6 @@ import io
 import json
 import math
 import os
-import re
 import sqlite3
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
@@ -42,6 +41,8 @@ from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
 from sonarlab.labels.schema import SCHEMA_VERSION, now_iso
 from sonarlab.labels.store import (
+    _REVISION_FIELDS,
+    _SHA256,
     HISTORY_COLUMNS,
     SECTOR_SLACK_RAD,
     LabelStore,
@@ -101,7 +102,6 @@ _MAX_LISTED: Final = 20
 _EXTRA: Final = "\0extra"
 """Key of a row with more cells than the header (no real column can be named so)."""
 _CONTENT: Final = ("kind", "pipe_angle_rad", "side", "confidence", "annotator", "note", "reason")
-_SHA256: Final = re.compile(r"[0-9a-f]{64}")
 
 
 @dataclass(frozen=True, slots=True)
@@ -580,28 +580,6 @@ def _revision_of(rec: Mapping[str, Any]) -> Revision:
     )
 
 
-_IDENTITY: Final = (
-    "log_sha256",
-    "label_set",
-    "t_ns",
-    "scan_index",
-    "t_start_ns",
-    "t_end_ns",
-    "kind",
-    "pipe_angle_rad",
-    "side",
-    "confidence",
-    "annotator",
-    "source",
-    "tool",
-    "tool_version",
-    "created_at",
-    "retracted",
-    "note",
-    "reason",
-)
-
-
 def _restore(
     store: LabelStore,
     path: Path,
@@ -711,9 +689,10 @@ def _log_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def _existing(conn: Any, revision: Revision) -> int | None:
-    values = [getattr(revision, name) for name in _IDENTITY]
-    values[_IDENTITY.index("retracted")] = int(revision.retracted)
-    where = " AND ".join(f"{name} IS ?" for name in _IDENTITY)
+    # The same revision: every field equal, its time and tool too (ids and links aside).
+    values = [getattr(revision, name) for name in _REVISION_FIELDS]
+    values[_REVISION_FIELDS.index("retracted")] = int(revision.retracted)
+    where = " AND ".join(f"{name} IS ?" for name in _REVISION_FIELDS)
     query = f"SELECT id FROM annotations WHERE {where} ORDER BY id LIMIT 1"  # noqa: S608 - fixed names, bound values
     row = conn.execute(query, values).fetchone()
     return None if row is None else int(row[0])
