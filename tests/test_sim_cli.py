@@ -16,6 +16,7 @@ def run(*args: str, ok: bool = True) -> str:
     else:
         assert result.exit_code != 0, result.output
         assert "Traceback" not in result.output
+        assert result.exception is None or isinstance(result.exception, SystemExit)
     return result.output
 
 
