@@ -302,6 +302,30 @@ def test_a_worker_that_dies_fails_its_log_only() -> None:
     assert "terminated abruptly" in page.error
 
 
+def test_a_report_leaves_the_callers_matplotlib_backend_alone(campaign: Campaign, tmp_path: Path) -> None:
+    import matplotlib
+
+    before = matplotlib.get_backend()
+    matplotlib.use("svg")  # as a notebook's or an application's own choice
+    try:
+        page = analyse_log(
+            LogTask(
+                path=str(campaign.surveys[0]),
+                slug="a",
+                labels_path=str(campaign.labels),
+                bottom_path=str(campaign.model),
+                half_angle_rad=HALF,
+                max_miss_images=1,
+            )
+        )
+        assert matplotlib.get_backend() == "svg"
+    finally:
+        matplotlib.use(before)
+    assert page.ok, page.error
+    assert all(data.startswith(b"\x89PNG") for data in page.files.values())
+    assert any("miss-scan" in name for name in page.files)
+
+
 def test_the_page_gives_the_unit_of_the_models_divergence(campaign: Campaign, tmp_path: Path) -> None:
     from dataclasses import replace
 

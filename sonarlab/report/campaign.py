@@ -219,10 +219,7 @@ def analyse_log(task: LogTask) -> LogPage:
 
 
 def _analyse(task: LogTask) -> LogPage:
-    import matplotlib  # noqa: PLC0415
-
-    matplotlib.use("Agg", force=False)
-
+    # The figures are Figure objects saved to bytes: no backend is chosen, the caller's stays.
     from sonarlab.criterion import BottomModel  # noqa: PLC0415
     from sonarlab.evaluate import evaluate  # noqa: PLC0415
     from sonarlab.io import open_log  # noqa: PLC0415
