@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -153,3 +154,22 @@ def test_a_ping_whose_intensities_do_not_match_n_samples_is_skipped(tmp_path: Pa
     np.testing.assert_array_equal(got.t_ns, batch.t_ns[keep])
     np.testing.assert_array_equal(got.n_samples, batch.n_samples[keep])
     assert [(p.kind, p.count) for p in log.problems] == [("corrupt", 1)]
+
+
+def test_progress_shows_a_bar_over_the_pings(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import tqdm
+
+    import sonarlab.io.parquet as parquet_module
+
+    bars: list[tuple[bool, tqdm.tqdm[Any]]] = []
+
+    def recording(**kwargs: Any) -> tqdm.tqdm[Any]:
+        bars.append((kwargs["disable"], tqdm.tqdm(**{**kwargs, "delay": 0.0})))
+        return bars[-1][1]
+
+    monkeypatch.setattr(parquet_module, "tqdm", recording)
+    out = tmp_path / "p.parquet"
+    write_parquet(out, [make_batch(30, 4, seed=s) for s in range(3)])
+    for progress in (False, True):
+        assert sum(len(b) for b in sl.open_log(out, progress=progress).pings()) == 90
+    assert [(disable, b.total, b.n) for disable, b in bars] == [(True, 90, 0), (False, 90, 90)]

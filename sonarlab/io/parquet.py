@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
+from tqdm import tqdm
 
 from sonarlab.angles import apply_mounting
 from sonarlab.errors import LogFormatError
@@ -122,23 +123,33 @@ class ParquetLog(Log):
         names = self._file.schema_arrow.names
         columns = [c for c in (*COLUMNS, "gain", "frequency_hz") if c in names]
         offset = 0
-        for group in range(self._file.num_row_groups):
-            rows = self._file.metadata.row_group(group).num_rows
-            try:
-                table = self._file.read_row_group(group, columns=columns)
-            except (OSError, ValueError, pa.ArrowException) as err:  # damaged: skip it, keep the others
-                self._problem(
-                    "corrupt",
-                    f"row group {group} ({rows} pings, from ping {offset}) cannot be decoded ({err})",
-                    count=rows,
-                )
-                offset += rows
-                continue
-            for record in table.to_batches(max_chunksize=BATCH_ROWS):
-                kept = self._complete(record, group, offset)
-                if kept.num_rows:
-                    yield self._batch(kept)
-                offset += record.num_rows
+        with tqdm(
+            total=self._file.metadata.num_rows,
+            unit="ping",
+            desc=self.path.name,
+            disable=not self.progress,
+            leave=False,
+            delay=1.0,  # only reads that take a while show a bar
+        ) as bar:
+            for group in range(self._file.num_row_groups):
+                rows = self._file.metadata.row_group(group).num_rows
+                try:
+                    table = self._file.read_row_group(group, columns=columns)
+                except (OSError, ValueError, pa.ArrowException) as err:  # damaged: skip it, keep the others
+                    self._problem(
+                        "corrupt",
+                        f"row group {group} ({rows} pings, from ping {offset}) cannot be decoded ({err})",
+                        count=rows,
+                    )
+                    offset += rows
+                    bar.update(rows)
+                    continue
+                for record in table.to_batches(max_chunksize=BATCH_ROWS):
+                    kept = self._complete(record, group, offset)
+                    if kept.num_rows:
+                        yield self._batch(kept)
+                    offset += record.num_rows
+                    bar.update(record.num_rows)
 
     def _complete(self, record: pa.RecordBatch, group: int, offset: int) -> pa.RecordBatch:
         """The rows that are whole pings; the others are reported and left out.
