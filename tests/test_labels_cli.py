@@ -89,6 +89,16 @@ def test_the_readme_csv_example_imports(tmp_path: Path) -> None:
         assert list(opened.labels(None)["kind"]) == ["pipe_angle", "absent", "pipe_angle"]
 
 
+def test_import_half_angle_narrows_the_sector(tmp_path: Path) -> None:
+    marks = tmp_path / "wide.csv"
+    marks.write_text("scan_index,pipe_angle_deg\n1,30\n")
+    store = str(tmp_path / "labels.db")
+    args = ("label", "import", str(marks), "--log", str(DEMO), "--store", store)
+    out = run(*args, "--half-angle", "20", ok=False)
+    assert "wide.csv:2: pipe angle 30.00 deg lies outside scan 1's sector" in out
+    assert "imported 1 of 1 rows" in run(*args)
+
+
 def test_annotate_needs_a_window(tmp_path: Path) -> None:
     out = run("label", "annotate", str(DEMO), "--store", str(tmp_path / "labels.db"), ok=False)
     assert "cannot open a window" in out

@@ -38,6 +38,18 @@ def write(path: Path, text: str) -> Path:
     return path
 
 
+def test_import_checks_angles_against_the_sector_of_the_half_angle(
+    store: LabelStore, demo: Log, tmp_path: Path
+) -> None:
+    csv_file = write(tmp_path / "marks.csv", "scan_index,pipe_angle_deg\n1,30\n")
+    with pytest.raises(
+        LabelStoreError, match=r"marks\.csv:2: pipe angle 30\.00 deg lies outside scan 1's sector"
+    ):
+        store.import_csv(csv_file, log=demo, half_angle_rad=math.radians(20))
+    assert store.labels(demo.sha256()).empty
+    assert store.import_csv(csv_file, log=demo).imported == 1
+
+
 def test_import_resolves_rows_against_the_log(store: LabelStore, demo: Log, tmp_path: Path) -> None:
     bounds = scan_bounds(demo)
     csv_file = write(

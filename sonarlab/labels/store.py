@@ -835,14 +835,24 @@ class LabelStore:
         label_set: str | None = None,
         skip_bad: bool = False,
         annotator: str | None = None,
+        half_angle_rad: float | None = None,
     ) -> ImportReport:
         """Import labels from a CSV file: one row per scan, or a whole history from :meth:`export_csv`.
 
-        See :func:`sonarlab.labels.transfer.import_csv` for the format and the checks.
+        See :func:`sonarlab.labels.transfer.import_csv` for the format, the arguments and the
+        checks.
         """
         from sonarlab.labels.transfer import import_csv  # noqa: PLC0415
 
-        return import_csv(self, path, log=log, label_set=label_set, skip_bad=skip_bad, annotator=annotator)
+        return import_csv(
+            self,
+            path,
+            log=log,
+            label_set=label_set,
+            skip_bad=skip_bad,
+            annotator=annotator,
+            half_angle_rad=half_angle_rad,
+        )
 
     def export_csv(self, path: str | os.PathLike[str]) -> int:
         """Write every revision and the logs' metadata to CSV, losslessly; returns the rows written."""
