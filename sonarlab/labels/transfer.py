@@ -423,11 +423,22 @@ def import_csv(
                     written.append(store._append(revision))
             except LabelStoreError as err:
                 bad.append(BadRow(str(path), line, err.message))
-        if bad and not skip_bad:
-            raise _refuse(path, sorted(bad, key=lambda b: b.line))
-    return ImportReport(
-        str(path), len(rows), tuple(written), unchanged, tuple(sorted(bad, key=lambda b: b.line))
-    )
+        return _report(path, len(rows), written, unchanged, bad, skip_bad=skip_bad)
+
+
+def _report(
+    path: Path, n_rows: int, written: Sequence[int], unchanged: int, bad: Sequence[BadRow], *, skip_bad: bool
+) -> ImportReport:
+    """What an import did, its bad rows in file order.
+
+    Raises:
+        LabelStoreError: there are bad rows and no ``skip_bad`` (raised inside the import's
+            transaction, it rolls the import back).
+    """
+    bad = sorted(bad, key=lambda b: b.line)
+    if bad and not skip_bad:
+        raise _refuse(path, bad)
+    return ImportReport(str(path), n_rows, tuple(written), unchanged, tuple(bad))
 
 
 def _same(head: sqlite3.Row, revision: Revision) -> bool:
@@ -663,11 +674,7 @@ def _restore(
                     written.append(new)
             except LabelStoreError as err:
                 bad.append(BadRow(str(path), line, err.message))
-        if bad and not skip_bad:
-            raise _refuse(path, sorted(bad, key=lambda b: b.line))
-    return ImportReport(
-        str(path), len(records), tuple(written), unchanged, tuple(sorted(bad, key=lambda b: b.line))
-    )
+        return _report(path, len(records), written, unchanged, bad, skip_bad=skip_bad)
 
 
 def _log_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
