@@ -302,6 +302,20 @@ def test_a_worker_that_dies_fails_its_log_only() -> None:
     assert "terminated abruptly" in page.error
 
 
+def test_errors_go_on_the_index_on_one_line() -> None:
+    from concurrent.futures import Future
+
+    from sonarlab.report.campaign import _result
+
+    task = LogTask(path="dive.mcap", slug="dive.mcap", labels_path="l.db", bottom_path="b.json")
+    future: Future[LogPage] = Future()
+    future.set_exception(OSError("disk\n  full"))
+    assert _result(future, task).error == "OSError: the worker analysing the log failed (disk full)"
+    future = Future()
+    future.set_exception(MemoryError())
+    assert _result(future, task).error == "MemoryError: the worker analysing the log failed (MemoryError)"
+
+
 def test_a_report_leaves_the_callers_matplotlib_backend_alone(campaign: Campaign, tmp_path: Path) -> None:
     import matplotlib
 

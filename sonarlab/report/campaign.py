@@ -214,8 +214,14 @@ def analyse_log(task: LogTask) -> LogPage:
             return _analyse(task)
     # One damaged log must not stop a campaign: whatever it raises is reported on the index.
     except Exception as err:  # noqa: BLE001
-        text = " ".join(str(err).split()) or type(err).__name__
-        return LogPage(path=task.path, slug=task.slug, ok=False, error=f"{type(err).__name__}: {text}")
+        return LogPage(
+            path=task.path, slug=task.slug, ok=False, error=f"{type(err).__name__}: {_one_line(err)}"
+        )
+
+
+def _one_line(err: BaseException) -> str:
+    """The error's message on one line (for a row of the index), or its type when it has none."""
+    return " ".join(str(err).split()) or type(err).__name__
 
 
 def _analyse(task: LogTask) -> LogPage:
@@ -376,12 +382,11 @@ def _result(future: Any, task: LogTask) -> LogPage:
     try:
         page: LogPage = future.result()
     except Exception as err:  # noqa: BLE001 - the campaign goes on, the index says what happened
-        text = " ".join(str(err).split()) or type(err).__name__
         return LogPage(
             path=task.path,
             slug=task.slug,
             ok=False,
-            error=f"{type(err).__name__}: the worker analysing the log failed ({text})",
+            error=f"{type(err).__name__}: the worker analysing the log failed ({_one_line(err)})",
         )
     return page
 
