@@ -35,7 +35,8 @@ def make_scan(angles_deg: list[float], *, width: int = 4, step: float = 0.5, sta
 
 
 def test_geometry_puts_starboard_right_and_depth_down() -> None:
-    x, y, values, in_metres = fan_geometry(make_scan([-10.0, 0.0, 10.0]))
+    fan = fan_geometry(make_scan([-10.0, 0.0, 10.0]))
+    x, y, values, in_metres = fan.x, fan.y, fan.values, fan.in_metres
     assert in_metres
     assert x.shape == (4, 5) and values.shape == (3, 4)
     # Cell centres of the starboard ping (the last row once sorted) have x > 0, all y > 0.
@@ -49,14 +50,15 @@ def test_geometry_puts_starboard_right_and_depth_down() -> None:
 
 def test_geometry_sorts_by_angle_for_a_port_going_sweep() -> None:
     scan = make_scan([10.0, 0.0, -10.0])
-    _, _, values, _ = fan_geometry(scan)
+    values = fan_geometry(scan).values
     # The -10 deg ping (last logged) is drawn first; the first logged ping (NaN last sample) is last.
     np.testing.assert_array_equal(values[0], scan.pings.intensities[2])
     assert np.isnan(values[2, -1])
 
 
 def test_geometry_leaves_angular_gaps_blank() -> None:
-    x, _, values, _ = fan_geometry(make_scan([-20.0, -19.0, -18.0, 18.0, 19.0, 20.0]))
+    fan = fan_geometry(make_scan([-20.0, -19.0, -18.0, 18.0, 19.0, 20.0]))
+    x, values = fan.x, fan.values
     assert values.shape[0] == 7
     assert np.isnan(values[3]).all()
     assert not np.isnan(values[4]).all()
@@ -66,7 +68,8 @@ def test_geometry_leaves_angular_gaps_blank() -> None:
 
 def test_geometry_without_a_range_step_counts_samples() -> None:
     scan = make_scan([0.0, 1.0], step=float("nan"))
-    x, y, _, in_metres = fan_geometry(scan)
+    fan = fan_geometry(scan)
+    x, y, in_metres = fan.x, fan.y, fan.in_metres
     assert not in_metres
     assert math.isclose(float(np.hypot(x, y).max()), 3.5)  # four samples, edges at -0.5 .. 3.5
 

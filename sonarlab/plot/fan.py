@@ -12,6 +12,7 @@ matplotlib is imported only when a fan is drawn.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Final
 
 import numpy as np
@@ -23,7 +24,7 @@ if TYPE_CHECKING:
 
     from sonarlab.types import Scan
 
-__all__ = ["draw_fan", "fan_geometry"]
+__all__ = ["FanGeometry", "draw_fan", "fan_geometry"]
 
 _DEFAULT_WIDTH_RAD: Final = math.radians(1.0)
 """Angular width of a ping's cell when the scan's spacing cannot be measured (one ping)."""
@@ -33,7 +34,25 @@ _GAP_FACTOR: Final = 3.0
 FloatArray = npt.NDArray[np.float64]
 
 
-def fan_geometry(scan: Scan) -> tuple[FloatArray, FloatArray, npt.NDArray[np.float32], bool]:
+@dataclass(frozen=True, slots=True, eq=False)
+class FanGeometry:
+    """A scan's fan as cells for :func:`matplotlib.axes.Axes.pcolormesh`.
+
+    Attributes:
+        x: float64 ``(rows + 1, samples + 1)`` cell corners across track, metres (starboard +).
+        y: Likewise, depth below the sonar, metres (positive downward).
+        values: float32 ``(rows, samples)`` intensities, NaN past each ping's ``n_samples`` and in
+            gap rows.
+        in_metres: False when the log gives no range step: the range unit is then one sample.
+    """
+
+    x: FloatArray
+    y: FloatArray
+    values: npt.NDArray[np.float32]
+    in_metres: bool
+
+
+def fan_geometry(scan: Scan) -> FanGeometry:
     """Cell edges of a scan's fan, for :func:`matplotlib.axes.Axes.pcolormesh`.
 
     Pings are sorted by angle. A ping's cell reaches halfway to its neighbours; at the sector's
@@ -45,11 +64,7 @@ def fan_geometry(scan: Scan) -> tuple[FloatArray, FloatArray, npt.NDArray[np.flo
         scan: The scan to draw; it must hold at least one ping.
 
     Returns:
-        ``(x, y, values, in_metres)``: ``x`` and ``y`` are float64 arrays of shape ``(rows + 1,
-        samples + 1)``, the cell corners in metres (``y`` positive downward); ``values`` is the
-        float32 ``(rows, samples)`` block of intensities, NaN past each ping's ``n_samples`` and in
-        gap rows; ``in_metres`` is False when the log gives no range step, in which case the range
-        unit is one sample.
+        The cell corners, the intensities and the range unit (see :class:`FanGeometry`).
 
     Raises:
         ValueError: if the scan has no pings.
@@ -86,7 +101,7 @@ def fan_geometry(scan: Scan) -> tuple[FloatArray, FloatArray, npt.NDArray[np.flo
 
     x = np.sin(edges)[:, None] * r_edges[None, :]
     y = np.cos(edges)[:, None] * r_edges[None, :]
-    return x, y, values, in_metres
+    return FanGeometry(x, y, values, in_metres)
 
 
 def draw_fan(
@@ -124,7 +139,8 @@ def draw_fan(
         >>> fig, ax = plt.subplots()  # doctest: +SKIP
         >>> fig.colorbar(draw_fan(ax, scan, pipe_angle_rad=0.1), ax=ax, label="intensity")
     """
-    x, y, values, in_metres = fan_geometry(scan)
+    fan = fan_geometry(scan)
+    x, y, values, in_metres = fan.x, fan.y, fan.values, fan.in_metres
     masked = np.ma.masked_invalid(values)
     if vmax is None and masked.count():
         vmax = float(masked.max())
