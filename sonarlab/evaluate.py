@@ -433,12 +433,9 @@ def evaluate(
         side.iloc[idx] = used["side"].to_numpy(object)
 
     eps = pd.to_numeric(scans["eps"], errors="coerce").to_numpy(np.float64)
-    kinds = kind.to_numpy(object)
-    sides = side.to_numpy(object)
-    side_sign = np.zeros(n, np.int64)
-    reason = np.full(n, "no_label", dtype=object)
-    for i in np.flatnonzero(has_label):
-        reason[i], side_sign[i] = _label_side(kinds[i], angle[i], sides[i], dead_band_rad)
+    label_reason, label_sign = _label_sides(kind, angle, side, dead_band_rad)
+    reason = np.where(has_label, label_reason, "no_label").astype(object)
+    side_sign = np.where(has_label, label_sign, 0)
     has_side = side_sign != 0
     finite = np.isfinite(eps)
     reason[has_label & has_side & ~finite] = "no_eps"
@@ -483,25 +480,29 @@ def evaluate(
     )
 
 
-_SIDE_SIGN: Final[dict[object, int]] = {"right": 1, "left": -1}
+def _label_sides(
+    kind: pd.Series[Any], angle: np.ndarray[Any, Any], side: pd.Series[Any], dead_band_rad: float
+) -> tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]]:
+    """Per label: the reason it gives no side (or ``evaluated``) and the side's sign (+1 right, -1 left).
 
-
-def _label_side(kind: object, angle: float, side: object, dead_band_rad: float) -> tuple[Reason, int]:
-    """The reason a label gives no side (or ``evaluated``) and the side's sign (+1 right, -1 left)."""
-    reason: Reason
-    sign = 0
-    if kind in ("absent", "unusable"):
-        reason = "absent" if kind == "absent" else "unusable"
-    elif kind == "pipe_angle" and math.isfinite(angle):
-        if abs(angle) <= dead_band_rad:
-            reason = "center" if angle == 0 else "dead_band"
-        else:
-            reason, sign = "evaluated", (1 if angle > 0 else -1)
-    elif side in _SIDE_SIGN:
-        reason, sign = "evaluated", _SIDE_SIGN[side]
-    else:
-        reason = "center" if side == "center" else "no_side"
-    return reason, sign
+    An ``absent`` or ``unusable`` kind gives no side; a ``pipe_angle`` label with a finite angle
+    gives the angle's side outside the dead band (``center`` at exactly 0, else ``dead_band``
+    inside it); any other label gives its ``side`` (``center``, or ``no_side`` when it has none).
+    """
+    absent, unusable = kind.eq("absent").to_numpy(bool), kind.eq("unusable").to_numpy(bool)
+    by_angle = kind.eq("pipe_angle").to_numpy(bool) & np.isfinite(angle)
+    in_band = by_angle & (np.abs(angle) <= dead_band_rad)
+    by_side = ~(absent | unusable | by_angle)
+    right, left = side.eq("right").to_numpy(bool), side.eq("left").to_numpy(bool)
+    reason = np.select(
+        [absent, unusable, in_band & (angle == 0), in_band, by_angle, by_side & (right | left)],
+        ["absent", "unusable", "center", "dead_band", "evaluated", "evaluated"],
+        default=np.where(by_side & side.eq("center").to_numpy(bool), "center", "no_side"),
+    )
+    sign = np.select(
+        [by_angle & ~in_band, by_side & right, by_side & left], [np.where(angle > 0, 1, -1), 1, -1], 0
+    )
+    return reason, sign.astype(np.int64)
 
 
 def _by_angle(joined: pd.DataFrame, edges: list[float], level: float) -> pd.DataFrame:
