@@ -120,7 +120,8 @@ _SUM_TOLERANCE: Final = 1e-9
 
 def _xlogy_ratio(a: FloatArray, b: FloatArray) -> FloatArray:
     """``a ln(a/b)`` elementwise with ``0 ln(0/b) = 0`` (and ``+inf`` where a > 0 = b)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
+    # a / b overflows to inf for a tiny b: the divergence is then inf, as it should be.
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         term = a * np.log(a / b)
     return np.where(a > 0, term, 0.0)
 
