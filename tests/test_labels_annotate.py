@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -108,6 +109,17 @@ def test_last_scan_stays_last(store: LabelStore, scans: list[Scan], sha: str) ->
     assert ann.position == len(scans) - 1
     ann.key("n")
     assert "last scan" in ann.status
+
+
+def test_the_label_shown_compares_times_as_integers(store: LabelStore, scans: list[Scan], sha: str) -> None:
+    # Times near 1.8e18 ns are 256 ns apart as float64: middle and middle + 1 would compare equal.
+    middle = scans[1].t_start_ns // 512 * 512
+    scan = replace(scans[1], t_start_ns=middle - 1000, t_end_ns=middle + 1000)
+    store.add(sha, middle + 2000, kind="absent", t_start_ns=middle + 1, t_end_ns=middle + 3000)
+    assert Annotator(store, [scan], sha).label() is None
+    store.add(sha, middle + 2000, kind="unusable", t_start_ns=middle, t_end_ns=middle + 3000)
+    shown = Annotator(store, [scan], sha).label()
+    assert shown is not None and shown["kind"] == "unusable"
 
 
 def test_no_scans_is_an_error(store: LabelStore, sha: str) -> None:

@@ -123,11 +123,12 @@ class Annotator:
         frame = self.store.labels(self.log_sha256, self.label_set)
         if frame.empty:
             return None
-        start = frame["t_start_ns"].astype("float64").to_numpy()
-        end = frame["t_end_ns"].astype("float64").to_numpy()
-        t = frame["t_ns"].to_numpy()
+        # As int64: times in ns since 1970 are 256 ns apart as float64.
+        bounded = (frame["t_start_ns"].notna() & frame["t_end_ns"].notna()).to_numpy()
+        start = frame["t_start_ns"].to_numpy(dtype=np.int64, na_value=0)
+        end = frame["t_end_ns"].to_numpy(dtype=np.int64, na_value=0)
+        t = frame["t_ns"].to_numpy(dtype=np.int64)
         middle = _middle(scan)
-        bounded = np.isfinite(start)
         inside = (t >= scan.t_start_ns) & (t <= scan.t_end_ns)
         holds = bounded & (start <= middle) & (end >= middle)
         rows = frame[inside | holds]
