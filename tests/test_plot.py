@@ -146,8 +146,21 @@ def test_eps_angle_draws_one_plus_per_miss() -> None:
 
 
 def test_eps_angle_wants_joined_columns() -> None:
-    with pytest.raises(ConfigError, match="lacks"):
+    with pytest.raises(
+        ConfigError,
+        match=r"the frame lacks pipe_angle_rad, evaluable, correct; "
+        r"pass sonarlab\.evaluate\(results, labels\)",
+    ):
         slp.eps_angle(pd.DataFrame({"eps": [0.1]}))
+
+
+def test_series_wants_replay_results() -> None:
+    with pytest.raises(
+        ConfigError,
+        match=r"series needs per-scan replay results; the frame lacks t_start_ns, t_end_ns; "
+        r"pass sonarlab\.replay\(log, model\)",
+    ):
+        slp.series(pd.DataFrame({"eps": [0.1]}))
 
 
 def test_series_over_time_with_labels() -> None:

@@ -50,18 +50,25 @@ def eps_label_for(divergence: str) -> str:
 
 
 _JOINED = ("eps", "pipe_angle_rad", "evaluable", "correct")
+_RESULTS = ("t_start_ns", "t_end_ns", "eps")
+
+
+def _need(frame: pd.DataFrame, columns: tuple[str, ...], what: str, hint: str) -> None:
+    missing = [c for c in columns if c not in frame.columns]
+    if missing:
+        raise ConfigError(f"{what}; the frame lacks {', '.join(missing)}", hint=hint)
 
 
 def _joined(data: Evaluation | pd.DataFrame) -> pd.DataFrame:
     import pandas as pd  # noqa: PLC0415
 
     frame = data if isinstance(data, pd.DataFrame) else data.joined
-    missing = [c for c in _JOINED if c not in frame.columns]
-    if missing:
-        raise ConfigError(
-            f"eps_angle needs an Evaluation or its joined frame; the frame lacks {', '.join(missing)}",
-            hint="pass sonarlab.evaluate(results, labels)",
-        )
+    _need(
+        frame,
+        _JOINED,
+        "eps_angle needs an Evaluation or its joined frame",
+        "pass sonarlab.evaluate(results, labels)",
+    )
     return frame
 
 
@@ -180,11 +187,15 @@ def series(
         results have one) and, with labels, the labelled pipe angle in degrees (bottom;
         side-only labels as triangles at ±1°, absent and unusable as grey ``x`` on 0); times in
         seconds since the first scan starts.
+
+    Raises:
+        ConfigError: ``results`` lack ``t_start_ns``, ``t_end_ns`` or ``eps``.
     """
     from matplotlib.figure import Figure  # noqa: PLC0415
 
     from sonarlab.evaluate import evaluate  # noqa: PLC0415
 
+    _need(results, _RESULTS, "series needs per-scan replay results", "pass sonarlab.replay(log, model)")
     t0 = int(results["t_start_ns"].min()) if len(results) else 0
     mid = _mid_s(results, t0)
     eps = results["eps"].to_numpy(np.float64)
