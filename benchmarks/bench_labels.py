@@ -19,6 +19,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+import pandas  # noqa: E402, F401 - loaded before timing, so labels() is timed without its import
+
 from sonarlab.labels import LabelStore  # noqa: E402
 
 SHA = "ab" * 32
