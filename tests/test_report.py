@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 from pathlib import Path
+from typing import Literal
 
 import pytest
 
@@ -338,6 +339,28 @@ def test_a_report_leaves_the_callers_matplotlib_backend_alone(campaign: Campaign
     assert page.ok, page.error
     assert all(data.startswith(b"\x89PNG") for data in page.files.values())
     assert any("miss-scan" in name for name in page.files)
+
+
+def test_a_side_only_miss_is_captioned_with_its_side(campaign: Campaign, tmp_path: Path) -> None:
+    log = sl.open_log(campaign.surveys[0])
+    first = next(sl.assemble_scans(log.pings(), HALF))
+    results = sl.replay(log, sl.BottomModel.load(campaign.model), half_angle_rad=HALF)
+    eps0 = float(results["eps"].iloc[0])
+    wrong: Literal["left", "right"] = "left" if eps0 > 0 else "right"
+    store_path = tmp_path / "side-only.db"
+    with LabelStore(store_path) as store:
+        store.add(log.sha256(), first.t_start_ns, kind="side_only", side=wrong)
+    task = LogTask(
+        path=str(campaign.surveys[0]),
+        slug="a",
+        labels_path=str(store_path),
+        bottom_path=str(campaign.model),
+        half_angle_rad=HALF,
+    )
+    page = analyse_log(task)
+    assert page.ok, page.error
+    assert "a/miss-scan-0.png" in page.files
+    assert f"scan 0: ε = {eps0:.3f}, pipe to the {wrong}</figcaption>" in page.html
 
 
 def test_the_page_gives_the_unit_of_the_models_divergence(campaign: Campaign, tmp_path: Path) -> None:

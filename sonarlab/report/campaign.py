@@ -103,6 +103,7 @@ def _environment() -> Environment:
     env.filters["num"] = _num
     env.filters["deg"] = lambda rad: _num(math.degrees(rad), 1) if _finite(rad) else NONE
     env.filters["iso"] = _iso
+    env.tests["finite"] = _finite
     return env
 
 
