@@ -12,7 +12,7 @@ import numpy as np
 import numpy.typing as npt
 import pandas as pd
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from sonarlab.errors import ConfigError
@@ -525,6 +525,7 @@ def run_cli(*args: str, ok: bool = True) -> str:
 # -- properties -------------------------------------------------------------------------------
 
 
+@settings(deadline=None)  # no wall-clock limit: the suite runs on shared, loaded machines
 @given(st.integers(0, 500), st.integers(0, 500))
 def test_wilson_interval_holds_the_estimate(a: int, b: int) -> None:
     k, n = min(a, b), max(a, b)
@@ -538,6 +539,7 @@ def test_wilson_interval_holds_the_estimate(a: int, b: int) -> None:
     assert hi2 - lo2 < hi - lo  # more data, a narrower interval
 
 
+@settings(deadline=None)  # no wall-clock limit: the suite runs on shared, loaded machines
 @given(
     st.lists(
         st.tuples(
