@@ -80,7 +80,10 @@ class SonarlabGroup(click.Group):
             except IsADirectoryError as err:
                 raise click.ClickException(f"{err.filename}: is a folder, not a file") from err
             except PermissionError as err:
-                raise click.ClickException(f"{err.filename}: permission denied") from err
+                where = f"{err.filename}: " if err.filename else ""
+                raise click.ClickException(
+                    f"{where}permission denied; check that you may read it (or write, for an output)"
+                ) from err
             except OSError as err:  # a full disk, a lost network share, ...
                 where = f"{err.filename}: " if err.filename else ""
                 text = f"{where}{err.strerror or err}; check the file and its disk"

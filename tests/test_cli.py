@@ -256,3 +256,29 @@ def test_a_full_disk_is_one_line_not_a_traceback(tmp_path: Path) -> None:
     out.symlink_to("/dev/full")
     text = run("pings", str(DEMO), "-o", str(out), ok=False)
     assert "No space left on device; check the file and its disk" in text
+
+
+@pytest.mark.parametrize(
+    ("error", "expected"),
+    [
+        (
+            PermissionError(13, "Permission denied", "locked.csv"),
+            "Error: locked.csv: permission denied; check",
+        ),
+        (PermissionError(13, "Permission denied"), "Error: permission denied; check that you may read it"),
+    ],
+)
+def test_permission_errors_are_one_line_with_the_fix(error: OSError, expected: str) -> None:
+    from sonarlab.cli import SonarlabGroup
+
+    group = SonarlabGroup()
+
+    @group.command()
+    def fail() -> None:
+        """Raise the error."""
+        raise error
+
+    result = CliRunner().invoke(group, ["fail"])
+    assert result.exit_code == 1
+    assert result.output.startswith(expected), result.output
+    assert "Traceback" not in result.output
