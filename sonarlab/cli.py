@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_args
 
 import click
 
@@ -25,6 +25,7 @@ from sonarlab.config import load_settings, parse_key_values, parse_mapping, pars
 from sonarlab.criterion import DIVERGENCES
 from sonarlab.errors import DataWarning, SonarlabError
 from sonarlab.io import Log, open_log
+from sonarlab.io.writers import Dialect, MessageKind, Storage, WriteFormat
 from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, QUANTIZER_KINDS
 from sonarlab.types import LogInfo
 
@@ -335,12 +336,12 @@ def pings(
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["csv", "parquet", "mcap", "rosbag1", "rosbag2"]),
+    type=click.Choice(get_args(WriteFormat)),
     help="Output format (default: from OUTPUT's suffix: .csv .parquet .mcap .bag, or a folder for ROS2).",
 )
 @click.option(
     "--message",
-    type=click.Choice(["raw_sonar_image", "sonar_echo"]),
+    type=click.Choice(get_args(MessageKind)),
     default="raw_sonar_image",
     show_default=True,
     help="ROS message type for MCAP and bags: marine_acoustic_msgs/RawSonarImage (lossless) or the "
@@ -348,14 +349,14 @@ def pings(
 )
 @click.option(
     "--dialect",
-    type=click.Choice(["ros2", "ros1"]),
+    type=click.Choice(get_args(Dialect)),
     default="ros2",
     show_default=True,
     help="ROS flavour of an MCAP output.",
 )
 @click.option(
     "--storage",
-    type=click.Choice(["sqlite3", "mcap"]),
+    type=click.Choice(get_args(Storage)),
     default="sqlite3",
     show_default=True,
     help="Storage of a ROS2 bag output.",

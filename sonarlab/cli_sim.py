@@ -6,15 +6,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import cast, get_args
 
 import click
 
 from sonarlab.cli import main
 from sonarlab.errors import ConfigError
-
-if TYPE_CHECKING:
-    from sonarlab.io.writers import WriteFormat
+from sonarlab.io.writers import WriteFormat
 
 __all__: list[str] = []
 
@@ -41,7 +39,7 @@ def _key_values(items: tuple[str, ...]) -> dict[str, str]:
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["csv", "parquet", "mcap", "rosbag1", "rosbag2"]),
+    type=click.Choice(get_args(WriteFormat)),
     help="Output format (default: from OUTPUT's suffix).",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")

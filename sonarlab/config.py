@@ -56,7 +56,8 @@ def parse_key_values(items: str | list[str] | tuple[str, ...], *, what: str) -> 
         key, sep, value = part.partition("=")
         if not sep or not key.strip():
             msg = f"{what} item {part!r} is not key=value"
-            raise ConfigError(msg, hint=f"write it as key=value, for example {_EXAMPLES[what]}")
+            example = _EXAMPLES.get(what, "key=value,key=value")
+            raise ConfigError(msg, hint=f"write it as key=value, for example {example}")
         out[key.strip()] = value.strip()
     return out
 

@@ -88,3 +88,8 @@ def test_bad_toml_names_file_and_line(tmp_path: Path) -> None:
     table.write_text('mapping = "x"\n')
     with pytest.raises(ConfigError, match=r"t\.toml: \[mapping\] must be a table"):
         load_settings(table)
+
+
+def test_a_key_value_list_of_any_kind_says_how_to_write_it() -> None:
+    with pytest.raises(ConfigError, match=r"option item 'nothing' is not key=value; write it as key=value"):
+        parse_key_values("nothing", what="option")
