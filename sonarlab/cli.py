@@ -27,7 +27,7 @@ from sonarlab.errors import DataWarning, SonarlabError
 from sonarlab.io import Log, open_log
 from sonarlab.io.writers import Dialect, MessageKind, Storage, WriteFormat
 from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, QUANTIZER_KINDS
-from sonarlab.types import LogInfo
+from sonarlab.types import FieldMapping, LogInfo, Mounting
 
 __all__ = ["main"]
 
@@ -154,16 +154,14 @@ def _log_options(func: F) -> F:
     return wrapper  # type: ignore[return-value]
 
 
-def _open(
-    ctx: click.Context,
-    path: Path,
+def _mounting_and_mapping(
     *,
     map_items: tuple[str, ...],
     mapping_file: Path | None,
     mounting: str | None,
     config_file: Path | None,
-    topic: str | None,
-) -> Log:
+) -> tuple[Mounting | None, FieldMapping | None]:
+    """The mounting and mapping the log options give: --map over --mapping over the config file."""
     if config_file is None and Path(DEFAULT_CONFIG).is_file():
         config_file = Path(DEFAULT_CONFIG)
     settings = load_settings(config_file)
@@ -175,13 +173,23 @@ def _open(
     mount: dict[str, Any] | None = dict(settings.mounting) if settings.mounting else None
     if mounting:
         mount = {**(mount or {}), **parse_key_values(mounting, what="mounting")}
-    return open_log(
-        path,
-        topic=topic,
-        mounting=None if mount is None else parse_mounting(mount),
-        mapping=parse_mapping(mapping) if mapping else None,
-        progress=not ctx.obj["quiet"],
+    return (None if mount is None else parse_mounting(mount)), (parse_mapping(mapping) if mapping else None)
+
+
+def _open(
+    ctx: click.Context,
+    path: Path,
+    *,
+    map_items: tuple[str, ...],
+    mapping_file: Path | None,
+    mounting: str | None,
+    config_file: Path | None,
+    topic: str | None,
+) -> Log:
+    mount, mapping = _mounting_and_mapping(
+        map_items=map_items, mapping_file=mapping_file, mounting=mounting, config_file=config_file
     )
+    return open_log(path, topic=topic, mounting=mount, mapping=mapping, progress=not ctx.obj["quiet"])
 
 
 def _iso(t_ns: int | None) -> str:

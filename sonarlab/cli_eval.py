@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sonarlab.cli import _log_options, _open, main
+from sonarlab.cli import _log_options, _mounting_and_mapping, _open, main
 from sonarlab.criterion import DIVERGENCES
 from sonarlab.io import file_sha256
 
@@ -27,7 +27,7 @@ if TYPE_CHECKING:
     from sonarlab.criterion import BottomModel, CriterionOptions
     from sonarlab.evaluate import Evaluation
     from sonarlab.io.base import Log
-    from sonarlab.types import FieldMapping, Mounting, Scan
+    from sonarlab.types import Scan
 
 __all__: list[str] = []
 
@@ -697,36 +697,6 @@ def _pipe_stream(log: Path) -> Any:
 # -- report -----------------------------------------------------------------------------------
 
 
-def _mounting_and_mapping(
-    *,
-    map_items: tuple[str, ...],
-    mapping_file: Path | None,
-    mounting: str | None,
-    config_file: Path | None,
-    topic: str | None,
-) -> tuple[Mounting | None, FieldMapping | None]:
-    """The mounting and mapping the log options give, with the precedence of ``sonarlab.cli._open``."""
-    from sonarlab.cli import DEFAULT_CONFIG  # noqa: PLC0415
-    from sonarlab.config import load_settings, parse_key_values, parse_mapping, parse_mounting  # noqa: PLC0415
-
-    del topic  # passed to the report on its own
-    if config_file is None and Path(DEFAULT_CONFIG).is_file():
-        config_file = Path(DEFAULT_CONFIG)
-    settings = load_settings(config_file)
-    mapping: dict[str, Any] = dict(settings.mapping)
-    if mapping_file is not None:
-        mapping.update(load_settings(mapping_file).mapping)
-    if map_items:
-        mapping.update(parse_key_values(map_items, what="mapping"))
-    mount: dict[str, Any] | None = dict(settings.mounting) if settings.mounting else None
-    if mounting:
-        mount = {**(mount or {}), **parse_key_values(mounting, what="mounting")}
-    return (
-        None if mount is None else parse_mounting(mount),
-        parse_mapping(mapping) if mapping else None,
-    )
-
-
 @main.command("report")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
 @_labels_option(True)
@@ -792,6 +762,7 @@ def report_cmd(
     """
     from sonarlab.report import build  # noqa: PLC0415
 
+    topic = options.pop("topic")
     mount, mapping = _mounting_and_mapping(**options)
     index = build(
         logs,
@@ -805,7 +776,7 @@ def report_cmd(
         half_angle_rad=_radians(half_angle),
         dead_band_rad=math.radians(dead_band),
         max_miss_images=max_miss_images,
-        topic=options["topic"],
+        topic=topic,
         mounting=mount,
         mapping=mapping,
     )
