@@ -54,3 +54,19 @@ def read_pings(log: Log, start_ns: int | None = None, stop_ns: int | None = None
 @pytest.fixture
 def batch() -> PingBatch:
     return make_batch()
+
+
+def run_cli(*args: str, ok: bool = True) -> str:
+    """Run ``sonarlab -q ARGS`` in-process; check it succeeds, or fails as a CLI user sees it."""
+    from click.testing import CliRunner
+
+    from sonarlab.cli import main
+
+    result = CliRunner().invoke(main, ["-q", *args])
+    if ok:
+        assert result.exit_code == 0, result.output
+    else:
+        assert result.exit_code != 0, result.output
+        assert "Traceback" not in result.output
+        assert result.exception is None or isinstance(result.exception, SystemExit)
+    return result.output

@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from sonarlab.cli import main
-from tests.conftest import DEMO, EXPORT, ROOT
+from tests.conftest import DEMO, EXPORT, ROOT, run_cli
 
 EXPORT_MAP = [
     "--map",
@@ -23,15 +23,7 @@ EXPORT_MAP = [
 ]
 
 
-def run(*args: str, ok: bool = True) -> str:
-    result = CliRunner().invoke(main, ["-q", *args])
-    if ok:
-        assert result.exit_code == 0, result.output
-    else:
-        assert result.exit_code != 0, result.output
-        assert "Traceback" not in result.output
-        assert result.exception is None or isinstance(result.exception, SystemExit)
-    return result.output
+run = run_cli
 
 
 COMMANDS = sorted(main.commands)

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from sonarlab.errors import ConfigError
 from sonarlab.evaluate import compare, evaluate, spearman, wilson_interval
+from tests.conftest import run_cli
 
 T0 = 1_780_308_000_000_000_000
 SCAN_NS = 1_000_000_000
@@ -506,20 +507,6 @@ def test_evaluate_command_names_an_angle_out_of_range_in_degrees(
     # the option the user typed and its range in degrees, not a value converted to radians
     assert f"Invalid value for '{option}': {float(value)} is not in the range" in out
     assert "rad" not in out
-
-
-def run_cli(*args: str, ok: bool = True) -> str:
-    from click.testing import CliRunner
-
-    from sonarlab.cli import main
-
-    result = CliRunner().invoke(main, ["-q", *args])
-    if ok:
-        assert result.exit_code == 0, result.output
-    else:
-        assert result.exit_code != 0, result.output
-        assert "Traceback" not in result.output
-    return result.output
 
 
 # -- properties -------------------------------------------------------------------------------

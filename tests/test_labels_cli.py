@@ -5,23 +5,12 @@ import sqlite3
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
 
-from sonarlab.cli import main
 from sonarlab.io import open_log
 from sonarlab.labels import LabelStore
-from tests.conftest import DEMO
+from tests.conftest import DEMO, run_cli
 
-
-def run(*args: str, ok: bool = True) -> str:
-    result = CliRunner().invoke(main, ["-q", *args])
-    if ok:
-        assert result.exit_code == 0, result.output
-    else:
-        assert result.exit_code != 0, result.output
-        assert "Traceback" not in result.output
-        assert result.exception is None or isinstance(result.exception, SystemExit)
-    return result.output
+run = run_cli
 
 
 @pytest.fixture

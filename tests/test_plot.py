@@ -20,9 +20,9 @@ from sonarlab.errors import ConfigError
 from sonarlab.evaluate import Evaluation
 from sonarlab.evaluate import evaluate as sl_evaluate
 from sonarlab.types import Scan
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_cli
 from tests.test_criterion import scans_of, seabed_scans, sector_log
-from tests.test_evaluate import Campaign, at, labels, make_campaign, results, run_cli
+from tests.test_evaluate import Campaign, at, labels, make_campaign, results
 
 
 def lines_with(ax: Axes, marker: str) -> list[Line2D]:

@@ -13,8 +13,9 @@ import sonarlab as sl
 from sonarlab.evaluate import Evaluation, evaluate
 from sonarlab.labels import LabelStore
 from sonarlab.report import LogPage, LogTask, analyse_log, build
+from tests.conftest import run_cli
 from tests.test_criterion import HALF
-from tests.test_evaluate import Campaign, make_campaign, run_cli
+from tests.test_evaluate import Campaign, make_campaign
 
 
 @pytest.fixture(scope="module")

@@ -2,22 +2,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from click.testing import CliRunner
-
 import sonarlab as sl
-from sonarlab.cli import main
 from sonarlab.io import read_extra
+from tests.conftest import run_cli
 
-
-def run(*args: str, ok: bool = True) -> str:
-    result = CliRunner().invoke(main, ["-q", *args])
-    if ok:
-        assert result.exit_code == 0, result.output
-    else:
-        assert result.exit_code != 0, result.output
-        assert "Traceback" not in result.output
-        assert result.exception is None or isinstance(result.exception, SystemExit)
-    return result.output
+run = run_cli
 
 
 def test_simulate_writes_a_log_and_prints_a_summary(tmp_path: Path) -> None:
