@@ -82,7 +82,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sonarlab.errors import ConfigError
-from sonarlab.types import PingBatch
+from sonarlab.types import PingBatch, ProfileBatch
 
 __all__ = [
     "DEFAULT_FEATURES",
@@ -379,6 +379,20 @@ def compute_features(pings: PingBatch, spec: FeatureSpec | None = None) -> Float
     spec = FeatureSpec() if spec is None else spec
     if not spec.resolved:
         spec = spec.resolve(pings)
+    return profile_features(pings, spec)
+
+
+def profile_features(pings: PingBatch | ProfileBatch, spec: FeatureSpec) -> FloatArray:
+    """:func:`compute_features` with a resolved spec, also over a :class:`~sonarlab.types.ProfileBatch`.
+
+    Internal (replay's path): the features of a ``ProfileBatch`` whose samples are uint8 or
+    uint16 equal, bit for bit, those of the same pings as float32 with NaN past ``n_samples``.
+
+    Raises:
+        ValueError: the spec's blanking is not fixed (see :meth:`FeatureSpec.resolve`).
+    """
+    if not spec.resolved:
+        raise ValueError("profile_features needs a spec whose blanking is fixed (FeatureSpec.resolve)")
     n = len(pings)
     out = np.empty((n, len(spec.names)), np.float64)
     for lo in range(0, n, _CHUNK_PINGS):
@@ -409,7 +423,7 @@ def has_echo(pings: PingBatch, spec: FeatureSpec | None = None) -> BoolArray:
 
 
 def _geometry(
-    pings: PingBatch, lo: int, hi: int, spec: FeatureSpec
+    pings: PingBatch | ProfileBatch, lo: int, hi: int, spec: FeatureSpec
 ) -> tuple[FloatArray, BoolArray, IntArray]:
     """Per-ping step (1 where unknown), whether it is metric, and the first unblanked sample."""
     step_raw = pings.range_step_m[lo:hi].astype(np.float64)
@@ -436,7 +450,9 @@ class _Profile(NamedTuple):
     raw: bool  # ``work`` is a view of ``intensities``: NaN and negative values not yet set to 0
 
 
-def _profile(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec, *, allow_raw: bool = False) -> _Profile:
+def _profile(
+    pings: PingBatch | ProfileBatch, lo: int, hi: int, spec: FeatureSpec, *, allow_raw: bool = False
+) -> _Profile:
     """The (smoothed) profile of pings ``lo..hi``.
 
     Blanked samples, samples past ``n_samples`` and NaN are 0; columns start at the smallest
@@ -568,7 +584,7 @@ def peak_position(pings: PingBatch, spec: FeatureSpec | None = None) -> FloatArr
     return out
 
 
-def _features(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> FloatArray:
+def _features(pings: PingBatch | ProfileBatch, lo: int, hi: int, spec: FeatureSpec) -> FloatArray:
     prof = _profile(pings, lo, hi, spec, allow_raw=True)
     work, step = prof.work, prof.step
     n, m = work.shape
@@ -597,7 +613,7 @@ def _features(pings: PingBatch, lo: int, hi: int, spec: FeatureSpec) -> FloatArr
         & (offs[None, :] <= reach[:, None])
     )
     x = work[rows[:, None], np.clip(idx, 0, m - 1)]
-    if prof.raw:
+    if prof.raw and work.dtype.kind == "f":
         np.fmax(x, np.float32(0.0), out=x)  # the window's NaN and negative values count as 0
     x = np.where(inside, x, np.float32(0.0)).astype(np.float64)
 

@@ -26,11 +26,12 @@ from sonarlab.criterion import (
     half_counts,
 )
 from sonarlab.errors import ConfigError
-from sonarlab.features import FeatureSpec
+from sonarlab.features import FeatureSpec, profile_features
 from sonarlab.io.base import Log
+from sonarlab.io.mcap import McapLog
 from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, Quantizer, QuantizerKind
 from sonarlab.scans import ScanSpan, assemble_scans, scan_spans
-from sonarlab.types import PingBatch, Scan
+from sonarlab.types import ProfileBatch, Scan
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -172,7 +173,8 @@ def fit_bottom(
 class _PingStore:
     """The angle and symbol of each ping not yet evaluated, by position in the stream.
 
-    Symbols are computed per reader batch; scans need only these two columns, so scan assembly
+    Symbols are computed per reader batch (``model.symbols``, here over the batch's
+    :class:`~sonarlab.types.ProfileBatch`); scans need only these two columns, so scan assembly
     runs on spans (:func:`~sonarlab.scans.scan_spans`) and no scan's intensities are copied.
     """
 
@@ -180,11 +182,13 @@ class _PingStore:
         self.model = model
         self.chunks: deque[tuple[int, FloatArray, IntArray]] = deque()
 
-    def tag(self, batches: Iterable[PingBatch]) -> Iterator[PingBatch]:
+    def tag(self, batches: Iterable[ProfileBatch]) -> Iterator[ProfileBatch]:
         k = 0
+        model = self.model
         for batch in batches:
             if len(batch):
-                self.chunks.append((k, batch.angle_rad, self.model.symbols(batch)))
+                symbols = model.quantizer.transform(profile_features(batch, model.features))
+                self.chunks.append((k, batch.angle_rad, symbols))
             yield batch
             k += len(batch)
 
@@ -202,6 +206,17 @@ class _PingStore:
             symbols = np.concatenate([c[2] for c in held])
         at = positions - base
         return angles[at], symbols[at]
+
+
+def _profiles(log: Log, start_ns: int | None, stop_ns: int | None) -> Iterator[ProfileBatch]:
+    """The log's pings as profile batches.
+
+    Straight from an MCAP reader, which then skips the float32 conversion of integer samples
+    (the features come out the same, bit for bit).
+    """
+    if isinstance(log, McapLog):
+        return log.profile_batches(start_ns, stop_ns)
+    return (ProfileBatch.of(batch) for batch in log.pings(start_ns, stop_ns))
 
 
 def _half_counts(
@@ -275,7 +290,7 @@ def replay(
             digest = pool.submit(log.sha256)
             pool.shutdown(wait=False)
             store = _PingStore(model)
-            spans = scan_spans(store.tag(log.pings(start_ns, stop_ns)), half_angle_rad)
+            spans = scan_spans(store.tag(_profiles(log, start_ns, stop_ns)), half_angle_rad)
             current = model  # with adaptation, p1 as the scans so far have left it
             for chunk in _chunks(spans, _CHUNK_SCANS, _CHUNK_PINGS):
                 c_pos, c_neg = _half_counts(chunk, store, opts, model.n_symbols)

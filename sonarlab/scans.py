@@ -75,7 +75,7 @@ import numpy.typing as npt
 
 from sonarlab.angles import wrap
 from sonarlab.errors import ConfigError, LogFormatError
-from sonarlab.types import PingBatch, Scan
+from sonarlab.types import PingBatch, ProfileBatch, Scan
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Iterator
@@ -199,7 +199,7 @@ def assemble_scans(
 
 
 def scan_spans(
-    pings: Iterable[PingBatch],
+    pings: Iterable[PingBatch] | Iterable[ProfileBatch],
     half_angle_rad: float | None = None,
     *,
     jitter_rad: float = math.radians(2.0),
@@ -212,7 +212,8 @@ def scan_spans(
     Exactly the scans ``assemble_scans`` gives for the same arguments, in the same order, but no
     scan's pings are gathered: the batches are not held, so memory is the look-ahead's columns
     only. The pings of span ``s`` are those at stream positions ``s.first .. s.last`` (or
-    ``s.keep``), counting every ping of ``pings`` from 0.
+    ``s.keep``), counting every ping of ``pings`` from 0. The batches may also be sonarlab's
+    internal :class:`~sonarlab.types.ProfileBatch` (only their per-ping columns are read).
 
     Args and raises: as for :func:`assemble_scans`.
     """
@@ -712,7 +713,7 @@ class _Assembler:
                 end_reason=span.end_reason,
             )
 
-    def spans(self, pings: Iterable[PingBatch]) -> Iterator[ScanSpan]:
+    def spans(self, pings: Iterable[PingBatch] | Iterable[ProfileBatch]) -> Iterator[ScanSpan]:
         """Consume ``pings`` and yield where the scans lie."""
         for batch in pings:
             self._push(batch)
@@ -725,7 +726,7 @@ class _Assembler:
         if old is None or _PRIORITY[reason] > _PRIORITY[old]:
             self._boundaries[i] = reason
 
-    def _push(self, batch: PingBatch) -> None:
+    def _push(self, batch: PingBatch | ProfileBatch) -> None:
         n = len(batch)
         if n == 0:
             return
@@ -764,6 +765,7 @@ class _Assembler:
         cols.ns.extend(batch.n_samples)
         cols.rs.extend(batch.range_step_m)
         if self._gather_pings:
+            assert isinstance(batch, PingBatch)
             self._batches.append((self._n, batch))
         self._n += n
         self._last_t = int(t[-1])

@@ -236,6 +236,56 @@ class PingBatch:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class ProfileBatch:
+    """Internal: the ping columns that scan assembly and the profile features read.
+
+    Not part of the public API (it is not exported): a fast path inside sonarlab. Replay reads a
+    log through it so that the samples need not be converted to float32 first: ``intensities``
+    is either a :class:`PingBatch`'s float32 block (:meth:`of`, no copy), or the samples in the
+    unsigned integer type the log stores them in (uint8 or uint16, exact in float32), holding
+    0 past each ping's ``n_samples``. The other columns are those of :class:`PingBatch`. The
+    fields are not checked: whoever builds one has the arrays from a checked source.
+    """
+
+    t_ns: npt.NDArray[np.int64]
+    angle_rad: FloatArray
+    range_start_m: npt.NDArray[np.float32]
+    range_step_m: npt.NDArray[np.float32]
+    n_samples: npt.NDArray[np.int32]
+    intensities: npt.NDArray[Any]
+    raw_angle_unit: AngleUnit = "rad"
+
+    def __len__(self) -> int:
+        return int(self.t_ns.shape[0])
+
+    @staticmethod
+    def of(pings: PingBatch) -> ProfileBatch:
+        """The columns of ``pings`` (views, no copy)."""
+        return ProfileBatch(
+            t_ns=pings.t_ns,
+            angle_rad=pings.angle_rad,
+            range_start_m=pings.range_start_m,
+            range_step_m=pings.range_step_m,
+            n_samples=pings.n_samples,
+            intensities=pings.intensities,
+            raw_angle_unit=pings.raw_angle_unit,
+        )
+
+    def take(self, index: npt.ArrayLike) -> ProfileBatch:
+        """The pings at ``index`` (an integer array or a boolean mask)."""
+        idx = np.asarray(index)
+        return ProfileBatch(
+            t_ns=self.t_ns[idx],
+            angle_rad=self.angle_rad[idx],
+            range_start_m=self.range_start_m[idx],
+            range_step_m=self.range_step_m[idx],
+            n_samples=self.n_samples[idx],
+            intensities=self.intensities[idx],
+            raw_angle_unit=self.raw_angle_unit,
+        )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class Scan:
     """One sweep of the sector ``[-Theta, Theta]``.
 

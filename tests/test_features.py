@@ -22,8 +22,9 @@ from sonarlab.features import (
     estimate_blanking_samples,
     has_echo,
     peak_position,
+    profile_features,
 )
-from sonarlab.types import PingBatch
+from sonarlab.types import PingBatch, ProfileBatch
 
 FloatArray = npt.NDArray[np.float64]
 ALL = FeatureSpec(names=FEATURE_NAMES, blanking_m=0.0, blanking_samples=0)
@@ -545,3 +546,84 @@ def test_nan_negative_and_ignored_samples_are_exactly_zeros(
     want = compute_features(batch(clean.astype(np.float32)), spec)
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(peak_position(batch(prof), spec), peak_position(batch(clean), spec))
+
+
+# -- the integer-sample path of replay (ProfileBatch) -------------------------------------------
+
+
+def profile_twins(
+    samples: npt.NDArray[np.integer], n_samples: npt.NDArray[np.int32], step: npt.NDArray[np.float32]
+) -> tuple[ProfileBatch, PingBatch]:
+    """The same pings as a ProfileBatch of integer samples (0 past n_samples) and as a PingBatch."""
+    past = np.arange(samples.shape[1])[None, :] >= n_samples[:, None]
+    samples = np.where(past, 0, samples).astype(samples.dtype)
+    n = samples.shape[0]
+    batch = pings(samples.astype(np.float32), step=step, start=0.05, n_samples=n_samples)
+    profile = ProfileBatch(
+        t_ns=batch.t_ns,
+        angle_rad=batch.angle_rad,
+        range_start_m=batch.range_start_m,
+        range_step_m=batch.range_step_m,
+        n_samples=np.asarray(n_samples, np.int32).reshape(n),
+        intensities=samples,
+    )
+    return profile, batch
+
+
+SPECS = [
+    ALL,
+    FeatureSpec(names=FEATURE_NAMES, blanking_m=0.2, blanking_samples=3),
+    FeatureSpec(
+        names=FEATURE_NAMES, blanking_m=0.0, blanking_samples=0, smoothing="boxcar", smoothing_m=0.05
+    ),
+    FeatureSpec(
+        names=FEATURE_NAMES, blanking_m=0.1, blanking_samples=2, smoothing="gaussian", smoothing_m=0.02
+    ),
+    FeatureSpec(blanking_m=0.0, blanking_samples=0, window_m=0.2, width_fraction=0.3),
+]
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(1, 40),
+    width=st.integers(1, 90),
+    dtype=st.sampled_from([np.uint8, np.uint16]),
+    spec=st.sampled_from(SPECS),
+)
+def test_integer_samples_give_exactly_the_float32_features(
+    seed: int, n: int, width: int, dtype: type[np.unsignedinteger], spec: FeatureSpec
+) -> None:
+    rng = np.random.default_rng(seed)
+    top = int(np.iinfo(dtype).max)
+    # Speckle, saturated flat tops, all-zero pings, short pings, unknown steps.
+    samples = rng.integers(0, top + 1, (n, width)).astype(dtype)
+    samples[rng.random((n, width)) < 0.5] = 0
+    samples[rng.random((n, width)) < 0.1] = top
+    samples[rng.random(n) < 0.2] = 0
+    n_samples = rng.integers(0, width + 1, n).astype(np.int32)
+    n_samples[rng.random(n) < 0.5] = width
+    step = rng.choice(np.array([0.01, 0.02, 0.05, np.nan], np.float32), n)
+    profile, batch = profile_twins(samples, n_samples, step)
+    got = profile_features(profile, spec)
+    want = compute_features(batch, spec)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(profile_features(ProfileBatch.of(batch), spec), want)
+
+
+def test_integer_samples_over_several_chunks_and_a_wide_block() -> None:
+    rng = np.random.default_rng(5)
+    n, width = 5000, 1200
+    r = np.arange(width)
+    bottom = rng.uniform(200, 900, n)[:, None]
+    profile = 200 * np.exp(-(((r[None, :] - bottom) / 30) ** 2)) + rng.exponential(6, (n, width))
+    samples = np.clip(np.round(profile), 0, 255).astype(np.uint8)
+    n_samples = np.full(n, width, np.int32)
+    n_samples[::7] = 900
+    got, batch = profile_twins(samples, n_samples, np.full(n, 0.04, np.float32))
+    np.testing.assert_array_equal(profile_features(got, ALL), compute_features(batch, ALL))
+
+
+def test_profile_features_needs_a_fixed_blanking() -> None:
+    with pytest.raises(ValueError, match="blanking is fixed"):
+        profile_features(ProfileBatch.of(pings(np.ones((2, 5)))), FeatureSpec())

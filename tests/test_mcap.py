@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -34,6 +35,7 @@ from sonarlab.io.messages import (
     message_definition,
 )
 from sonarlab.io.rosmsg import Packed
+from sonarlab.types import ProfileBatch
 from tests.conftest import ROOT, make_batch, read_pings
 
 FIXTURES = ROOT / "data_fixtures"
@@ -1040,3 +1042,66 @@ def test_extra_json_channels_carry_truth_beside_the_pings(tmp_path: Path) -> Non
         read_json_channel(path, "/nope")
     with pytest.raises(ValueError, match="has the pings' topic"):
         write_mcap(tmp_path / "x.mcap", [batch], extra={"/sonar": truth})
+
+
+# -- the profile path of replay ------------------------------------------------------------------
+
+
+def as_pings_intensities(batch: ProfileBatch) -> npt.NDArray[np.float32]:
+    """A profile batch's samples as a PingBatch holds them: float32, NaN past n_samples."""
+    out = batch.intensities.astype(np.float32)
+    out[np.arange(out.shape[1])[None, :] >= batch.n_samples[:, None]] = np.nan
+    return out
+
+
+def assert_same_profiles(got: list[ProfileBatch], want: list[sl.PingBatch]) -> None:
+    assert [len(b) for b in got] == [len(b) for b in want]
+    for g, w in zip(got, want, strict=True):
+        for name in ("t_ns", "angle_rad", "range_start_m", "range_step_m", "n_samples"):
+            np.testing.assert_array_equal(getattr(g, name), getattr(w, name), err_msg=name)
+            assert getattr(g, name).dtype == getattr(w, name).dtype, name
+        assert g.raw_angle_unit == w.raw_angle_unit
+        if g.intensities.dtype.kind == "u":
+            past = np.arange(g.intensities.shape[1])[None, :] >= g.n_samples[:, None]
+            assert not g.intensities[past].any(), "0 past each ping's samples"
+        else:
+            assert g.intensities.dtype == np.float32
+        np.testing.assert_array_equal(as_pings_intensities(g), w.intensities)
+
+
+@pytest.mark.parametrize("name", SINGLE)
+def test_profile_batches_hold_the_pings_of_pings(name: str) -> None:
+    log = open_fixture(name)
+    want = list(log.pings())
+    got = list(log.profile_batches())
+    assert_same_profiles(got, want)
+    # Messages with a uint8 sample array keep it; image types (built by their hooks) are float32.
+    image = "image" in name or "projected" in name
+    assert {b.intensities.dtype for b in got} == {np.dtype(np.float32 if image else np.uint8)}
+
+
+def test_profile_batches_keep_uint8_samples_and_the_time_interval() -> None:
+    log = open_fixture(ECHO, batch_messages=16)
+    got = list(log.profile_batches())
+    assert {b.intensities.dtype for b in got} == {np.dtype(np.uint8)}
+    full = quiet_read(ECHO)
+    lo, hi = int(full.t_ns[17]), int(full.t_ns[63])
+    assert_same_profiles(list(log.profile_batches(lo, hi)), list(log.pings(lo, hi)))
+
+
+def test_profile_batches_report_the_same_problems(tmp_path: Path) -> None:
+    data = ECHO.read_bytes()
+    with ECHO.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    index = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)[2]
+    path = write(tmp_path, "flipped.mcap", flip(data, index.chunk_start_offset + index.chunk_length // 2))
+    log = open_fixture(path, like=ECHO)
+    with pytest.warns(sl.DataWarning):
+        want = list(log.pings())
+    problems = log.problems
+    with pytest.warns(sl.DataWarning):
+        got = list(log.profile_batches())
+    assert_same_profiles(got, want)
+    assert log.problems == problems
+    assert [p.kind for p in problems] == ["corrupt"]

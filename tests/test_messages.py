@@ -367,3 +367,34 @@ def test_the_suggested_mapping_for_a_custom_type_reads_it() -> None:
     log = sl.open_log(path, mapping=mapping)
     assert log.info().n_pings > 0
     assert np.isfinite(next(iter(log.pings())).range_step_m).all()
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_decode_profiles_keeps_the_logged_samples_of_decode(fast: bool) -> None:
+    # replay's path: the same pings as decode(), uint8 samples left as logged, 0 past each ping's.
+    ts = make_typestore("ros2")
+    echo = ts.types["ping360_sonar_msgs/msg/SonarEcho"]
+    msgs = [
+        echo(
+            header=stamp(ts, 1, k, "ros2"),
+            angle=np.float32(0.1 * k),
+            gain=2,
+            number_of_samples=1200,
+            transmit_frequency=750,
+            speed_of_sound=1500,
+            range=6,
+            intensities=(np.arange(n) * 37 % 256).astype(np.uint8),
+        )
+        for k, n in enumerate((10, 3, 0, 10))
+    ]
+    want, dec = decode(msgs, "ping360_sonar_msgs/msg/SonarEcho", ts, "cdr", fast=fast)
+    raw = [bytes(ts.serialize_cdr(m, "ping360_sonar_msgs/msg/SonarEcho")) for m in msgs]
+    got, bad = dec.decode_profiles(raw, np.arange(len(raw), dtype=np.int64) + 10**18)
+    assert not bad
+    assert got.intensities.dtype == np.uint8
+    for name in ("t_ns", "angle_rad", "range_start_m", "range_step_m", "n_samples"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    assert got.raw_angle_unit == want.raw_angle_unit
+    filled = ~np.isnan(want.intensities)
+    np.testing.assert_array_equal(got.intensities[filled], want.intensities[filled])
+    assert not got.intensities[~filled].any()

@@ -68,11 +68,11 @@ import struct
 import warnings
 import zlib
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import IO, Any, Final, Literal
+from typing import IO, Any, Final, Literal, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -94,7 +94,16 @@ from sonarlab.io.messages import (
     normalize_type,
 )
 from sonarlab.io.rosmsg import Packed
-from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, ProblemKind, TimeSource, TopicInfo
+from sonarlab.types import (
+    AngleUnit,
+    FieldMapping,
+    Mounting,
+    PingBatch,
+    ProblemKind,
+    ProfileBatch,
+    TimeSource,
+    TopicInfo,
+)
 
 __all__ = [
     "DEFAULT_BATCH_MESSAGES",
@@ -134,6 +143,7 @@ _LOOSE_RUN_BYTES = 4 << 20
 _SALVAGE_PIECE = 1 << 16
 _REPORTED_PER_BATCH = 5
 _PREFETCH_UNITS = 2  # chunks read ahead: memory holds at most this many more
+_B = TypeVar("_B", PingBatch, ProfileBatch)
 _FIX_CUT = (
     "the recording was cut (the recorder stopped or the copy is incomplete): copy the file again "
     "from the vehicle, or recover it with `mcap recover`"
@@ -1124,6 +1134,38 @@ class McapLog(Log):
         return times
 
     def _read(self) -> Iterator[PingBatch]:
+        return self._batches(MessageDecoder.decode)
+
+    def profile_batches(
+        self, start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[ProfileBatch]:
+        """Internal fast path for replay: the pings of :meth:`pings` as :class:`ProfileBatch`.
+
+        The same pings in the same batches (and the same problems recorded), but with uint8 and
+        uint16 samples left in their logged type (see
+        :meth:`~sonarlab.io.messages.MessageDecoder.decode_profiles`), which spares the float32
+        conversion that a :class:`PingBatch` needs.
+        """
+        self._problems = []
+        for batch in self._batches(MessageDecoder.decode_profiles):
+            if not len(batch):
+                continue
+            if start_ns is None and stop_ns is None:
+                yield batch
+                continue
+            keep = np.ones(len(batch), dtype=bool)
+            if start_ns is not None:
+                keep &= batch.t_ns >= start_ns
+            if stop_ns is not None:
+                keep &= batch.t_ns < stop_ns
+            if keep.all():
+                yield batch
+            elif keep.any():
+                yield batch.take(keep)
+
+    def _batches(
+        self, decode: Callable[[MessageDecoder, Packed, npt.NDArray[np.int64]], tuple[_B, dict[int, str]]]
+    ) -> Iterator[_B]:
         decoder = MessageDecoder(
             self._msgtype,
             self._store(self._dialect),
@@ -1143,18 +1185,18 @@ class McapLog(Log):
                 if not pending and len(group) >= most // 4:
                     # Big enough alone: decode it in place, in slices of at most a batch.
                     if len(group) <= most:
-                        yield self._decode(decoder, [group])
+                        yield self._decode(decoder, [group], decode)
                         continue
                     for at in range(0, len(group), most):
-                        yield self._decode(decoder, [group.take(slice(at, at + most))])
+                        yield self._decode(decoder, [group.take(slice(at, at + most))], decode)
                     continue
                 pending.append(group)
                 n_pending += len(group)
                 if n_pending >= most:
-                    yield self._decode(decoder, pending)
+                    yield self._decode(decoder, pending, decode)
                     pending, n_pending = [], 0
             if pending:
-                yield self._decode(decoder, pending)
+                yield self._decode(decoder, pending, decode)
         end = self._layout.end
         if end is not None:
             self._problem(end.kind, end.message, offset=end.offset)
@@ -1227,10 +1269,15 @@ class McapLog(Log):
                 future.cancel()
             pool.shutdown(wait=True)
 
-    def _decode(self, decoder: MessageDecoder, groups: list[_Group]) -> PingBatch:
+    def _decode(
+        self,
+        decoder: MessageDecoder,
+        groups: list[_Group],
+        decode: Callable[[MessageDecoder, Packed, npt.NDArray[np.int64]], tuple[_B, dict[int, str]]],
+    ) -> _B:
         group = _Group.join(groups)
         try:
-            batch, reasons = decoder.decode(group.packed(), group.log_time)
+            batch, reasons = decode(decoder, group.packed(), group.log_time)
         except SonarlabError as err:
             if err.path is None:
                 raise type(err)(err.message, path=self.path, hint=err.hint) from err

@@ -43,7 +43,7 @@ from sonarlab.angles import apply_mounting, from_rad, to_rad, wrap
 from sonarlab.errors import UnsupportedMessageError
 from sonarlab.io.rosmsg import Column, Decoded, Encoding, Unsupported, columns_from_objects, decode_columns
 from sonarlab.io.rosmsg import normalize_type as _normalize
-from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch
+from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, ProfileBatch
 
 __all__ = [
     "BUILTIN_TYPES",
@@ -216,13 +216,17 @@ class Context:
 Hook = Callable[[dict[str, Column], "_Pings", Context], "_Pings"]
 
 
+_PROFILE_DTYPES: tuple[np.dtype[Any], ...] = (np.dtype(np.uint8), np.dtype("<u2"))
+"""Sample types that :meth:`MessageDecoder.decode_profiles` keeps as logged (exact in float32)."""
+
+
 @dataclass(slots=True)
 class _Pings:
     """Per-ping arrays under construction."""
 
     msg_index: npt.NDArray[np.int64]
     raw_angle: npt.NDArray[np.float64]
-    samples: npt.NDArray[np.float32]
+    samples: npt.NDArray[Any]  # float32 with NaN past n_samples; see _simple_pings's convert
     n_samples: npt.NDArray[np.int32]
     range_start_m: npt.NDArray[np.float32]
     range_step_m: npt.NDArray[np.float32]
@@ -621,10 +625,62 @@ class MessageDecoder:
         Raises:
             UnsupportedMessageError: the type lacks a field the adapter needs.
         """
+        parts, reasons = self._decode(raw, log_time_ns, convert=True)
+        if parts is None:  # every message is bad: no columns to check or read
+            return PingBatch.empty(self.adapter.raw_angle_unit), reasons
+        p, t, t_log = parts
+        unit = self.adapter.raw_angle_unit
+        batch = PingBatch(
+            t_ns=t,
+            raw_angle=p.raw_angle,
+            angle_rad=apply_mounting(p.raw_angle, unit, self.ctx.mounting),
+            range_start_m=p.range_start_m,
+            range_step_m=p.range_step_m,
+            n_samples=p.n_samples,
+            intensities=p.samples,
+            raw_angle_unit=unit,
+            gain=p.gain,
+            frequency_hz=p.frequency_hz,
+            log_time_ns=t_log,
+        )
+        return batch, reasons
+
+    def decode_profiles(
+        self, raw: Sequence[bytes | memoryview], log_time_ns: npt.NDArray[np.int64]
+    ) -> tuple[ProfileBatch, dict[int, str]]:
+        """Like :meth:`decode`, for replay: the columns of a :class:`ProfileBatch` only.
+
+        The same pings, times and columns as :meth:`decode` gives, but intensities logged as
+        uint8 or uint16 stay in that type (0 past each ping's samples) instead of being
+        converted to float32 with NaN; other sample types are converted as by :meth:`decode`.
+        """
+        parts, reasons = self._decode(raw, log_time_ns, convert=False)
+        unit = self.adapter.raw_angle_unit
+        if parts is None:
+            return ProfileBatch.of(PingBatch.empty(unit)), reasons
+        p, t, _t_log = parts
+        batch = ProfileBatch(
+            t_ns=np.asarray(t, np.int64),
+            angle_rad=np.asarray(apply_mounting(p.raw_angle, unit, self.ctx.mounting), np.float64),
+            range_start_m=np.asarray(p.range_start_m, np.float32),
+            range_step_m=np.asarray(p.range_step_m, np.float32),
+            n_samples=np.asarray(p.n_samples, np.int32),
+            intensities=p.samples,
+            raw_angle_unit=unit,
+        )
+        return batch, reasons
+
+    def _decode(
+        self, raw: Sequence[bytes | memoryview], log_time_ns: npt.NDArray[np.int64], *, convert: bool
+    ) -> tuple[tuple[_Pings, npt.NDArray[np.int64], npt.NDArray[np.int64]] | None, dict[int, str]]:
+        """The pings' arrays, times and log times (None: no good message); the bad ones' reasons.
+
+        ``convert``: samples as float32 (else as :meth:`decode_profiles` says).
+        """
         decoded = self._columns(raw)
         good = np.flatnonzero(~decoded.bad)
-        if not len(good):  # every message is bad: no columns to check or read
-            return PingBatch.empty(self.adapter.raw_angle_unit), decoded.reasons
+        if not len(good):
+            return None, decoded.reasons
         cols = decoded.columns
         if len(good) < len(raw):
             cols = {k: _take(c, good) for k, c in cols.items()}
@@ -645,7 +701,7 @@ class MessageDecoder:
                 )
         n = len(good)
         if m.intensities is not None:
-            p = self._simple_pings(cols, n)
+            p = self._simple_pings(cols, n, convert=convert)
         else:
             p = _Pings(
                 msg_index=np.arange(n),
@@ -670,23 +726,9 @@ class MessageDecoder:
         else:
             t = t_log
             self.log_time_pings += len(t)
-        unit = a.raw_angle_unit
-        batch = PingBatch(
-            t_ns=t,
-            raw_angle=p.raw_angle,
-            angle_rad=apply_mounting(p.raw_angle, unit, self.ctx.mounting),
-            range_start_m=p.range_start_m,
-            range_step_m=p.range_step_m,
-            n_samples=p.n_samples,
-            intensities=p.samples,
-            raw_angle_unit=unit,
-            gain=p.gain,
-            frequency_hz=p.frequency_hz,
-            log_time_ns=t_log,
-        )
-        return batch, decoded.reasons
+        return (p, t, t_log), decoded.reasons
 
-    def _simple_pings(self, cols: dict[str, Column], n: int) -> _Pings:
+    def _simple_pings(self, cols: dict[str, Column], n: int, *, convert: bool = True) -> _Pings:
         m = self.adapter.mapping
         assert m.angle is not None
         assert m.intensities is not None
@@ -697,10 +739,14 @@ class MessageDecoder:
                 msg, hint="map intensities to an array field, e.g. intensities or bins[].intensity"
             )
         width = inten.values.shape[1]
-        # One conversion pass; NaN is written past each ping's samples only where a ping is short.
-        samples = inten.values.astype(np.float32)
-        if not (inten.counts == width).all():
-            samples[np.arange(width)[None, :] >= inten.counts[:, None]] = np.nan
+        samples: npt.NDArray[Any]
+        if not convert and inten.values.dtype in _PROFILE_DTYPES:
+            samples = inten.values  # as logged, 0 past each ping's samples (decode_profiles)
+        else:
+            # One conversion pass; NaN is written past each ping's samples only where a ping is short.
+            samples = inten.values.astype(np.float32)
+            if not (inten.counts == width).all():
+                samples[np.arange(width)[None, :] >= inten.counts[:, None]] = np.nan
 
         def per_msg(value: str | float | None, scale: float = 1.0) -> npt.NDArray[np.float32] | None:
             if value is None:
