@@ -73,6 +73,7 @@ model does so when it is fitted and stores the value).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
@@ -428,8 +429,10 @@ def _geometry(
     """Per-ping step (1 where unknown), whether it is metric, and the first unblanked sample."""
     step_raw = pings.range_step_m[lo:hi].astype(np.float64)
     metric = np.isfinite(step_raw) & (step_raw > 0)
-    step = np.where(metric, step_raw, 1.0)
-    start = np.nan_to_num(pings.range_start_m[lo:hi].astype(np.float64), nan=0.0)
+    step = step_raw if metric.all() else np.where(metric, step_raw, 1.0)
+    start = pings.range_start_m[lo:hi].astype(np.float64)
+    if not np.isfinite(start).all():  # nan_to_num is slow: only where it changes something
+        start = np.nan_to_num(start, nan=0.0)
     assert spec.blanking_m is not None
     assert spec.blanking_samples is not None
     # A sample at exactly the blanking range is kept; the 1e-6 absorbs float32 rounding of steps.
@@ -470,10 +473,13 @@ def _profile(
     used = min(width, int(ns.max(initial=0)))
     base = min(int(first.min(initial=0)), used)
     m = used - base
-    data_lo = np.clip(first - base, 0, m)
-    data_hi = np.clip(ns - base, 0, m)
-    width_smp = np.where(metric, spec.smoothing_m / step, spec.smoothing_samples)
-    smooth = spec.smoothing != "none" and m and float(width_smp.max(initial=0.0)) > 0
+    data_lo = np.minimum(np.maximum(first - base, 0), m)
+    data_hi = np.minimum(np.maximum(ns - base, 0), m)
+    width_smp = np.zeros(0)
+    smooth = False
+    if spec.smoothing != "none" and m:
+        width_smp = np.where(metric, spec.smoothing_m / step, spec.smoothing_samples)
+        smooth = float(width_smp.max(initial=0.0)) > 0
     if allow_raw and not smooth and int(data_lo.max(initial=0)) == 0:
         return _Profile(raw[:, base:used], step, metric, base, data_lo, data_hi, raw=True)
     # fmax maps NaN (past n_samples) to 0 and clips negative values in the same pass.
@@ -550,10 +556,16 @@ def _peaks(
             i0[bad] = clean.argmax(axis=1)
             top[bad] = clean[np.arange(bad.size), i0[bad]]
     # Saturated flat top: the run of samples equal to the maximum that starts at the argmax.
-    ahead = i0[:, None] + np.arange(1, h + 1)[None, :]
-    inside = ahead < (m if raw_hi is None else raw_hi[:, None])
-    flat = inside & (work[rows[:, None], np.minimum(ahead, m - 1)] == top[:, None])
-    run = 1 + np.where(flat.all(axis=1), h, np.argmin(flat, axis=1)).astype(np.int64)
+    # Only rows whose next sample equals the maximum have one: the others' run is 1.
+    limit = m if raw_hi is None else raw_hi
+    run = np.ones(n, np.int64)
+    flat_rows = np.flatnonzero((i0 + 1 < limit) & (work[rows, np.minimum(i0 + 1, m - 1)] == top))
+    if flat_rows.size:
+        ahead = i0[flat_rows, None] + np.arange(1, h + 1)[None, :]
+        inside = ahead < (m if raw_hi is None else raw_hi[flat_rows, None])
+        same = work[flat_rows[:, None], np.minimum(ahead, m - 1)] == top[flat_rows, None]
+        flat = inside & same
+        run[flat_rows] = 1 + np.where(flat.all(axis=1), h, np.argmin(flat, axis=1))
     return i0, top, run
 
 
@@ -592,7 +604,6 @@ def _features(pings: PingBatch | ProfileBatch, lo: int, hi: int, spec: FeatureSp
     if m == 0:
         result[:] = [_NO_ECHO[name] for name in spec.names]
         return result
-    rows = np.arange(n)
     half_i = _half_windows(step, prof.metric, spec)
     h = int(half_i.max())
     i0, top, run = _peaks(work, h, prof.hi if prof.raw else None)
@@ -605,23 +616,20 @@ def _features(pings: PingBatch | ProfileBatch, lo: int, hi: int, spec: FeatureSp
     # further to the right (column h + 1), keeping it symmetric about the peak.
     offs = np.arange(-h, h + 2)
     idx = centre[:, None] + offs[None, :]
-    reach = half_i + (frac > 0)
-    inside = (
-        (idx >= prof.lo[:, None])
-        & (idx < prof.hi[:, None])
-        & (offs[None, :] >= -half_i[:, None])
-        & (offs[None, :] <= reach[:, None])
-    )
-    x = work[rows[:, None], np.clip(idx, 0, m - 1)]
+    inside = (idx >= prof.lo[:, None]) & (idx < prof.hi[:, None])
+    if int(half_i.min()) == h:  # one window length (one range step): only column h + 1 varies
+        inside[:, -1] &= frac > 0
+    else:
+        reach = half_i + (frac > 0)
+        inside &= (offs[None, :] >= -half_i[:, None]) & (offs[None, :] <= reach[:, None])
+    x = _take_rows(work, np.minimum(np.maximum(idx, 0), m - 1))
     if prof.raw and work.dtype.kind == "f":
         np.fmax(x, np.float32(0.0), out=x)  # the window's NaN and negative values count as 0
     x = np.where(inside, x, np.float32(0.0)).astype(np.float64)
 
     # Every sum but the width's in one product: raw moments of the offsets from the centre
     # sample and the energies before and after it.
-    o = offs.astype(np.float64)
-    basis = np.stack([np.ones_like(o), o, o**2, o**3, o**4, o < 0, o == 0, o > 0], axis=1)
-    s0, s1, s2, s3, s4, before, at, after = (x @ basis).T
+    s0, s1, s2, s3, s4, before, at, after = (x @ _basis(h)).T
 
     echo = peak > 0
     safe = np.where(s0 > 0, s0, 1.0)
@@ -647,6 +655,33 @@ def _features(pings: PingBatch | ProfileBatch, lo: int, hi: int, spec: FeatureSp
     for col, name in enumerate(spec.names):
         result[:, col] = np.where(echo, values[name], _NO_ECHO[name])
     return result
+
+
+@functools.lru_cache(maxsize=64)
+def _basis(h: int) -> FloatArray:
+    """Columns 1, o, o^2, o^3, o^4, o < 0, o == 0, o > 0 of the window offsets ``o = -h .. h + 1``."""
+    o = np.arange(-h, h + 2).astype(np.float64)
+    basis = np.stack([np.ones_like(o), o, o**2, o**3, o**4, o < 0, o == 0, o > 0], axis=1)
+    basis.setflags(write=False)
+    return basis
+
+
+def _take_rows(work: npt.NDArray[Any], idx: IntArray) -> npt.NDArray[Any]:
+    """``work[i, idx[i, j]]`` for every row ``i`` (a copy), with ``0 <= idx < work.shape[1]``.
+
+    One flat gather over the rows' memory, which numpy does faster than a 2-D fancy index.
+    """
+    n, m = work.shape
+    size = work.itemsize
+    row, col = work.strides
+    if n == 0 or col != size or row % size or row < 0:
+        out: npt.NDArray[Any] = work[np.arange(n)[:, None], idx]
+        return out
+    flat = np.lib.stride_tricks.as_strided(
+        work, shape=((n - 1) * (row // size) + m,), strides=(size,), writeable=False
+    )
+    out = flat[idx + (np.arange(n) * (row // size))[:, None]]
+    return out
 
 
 def _width(x: FloatArray, inside: BoolArray, thr: FloatArray, h: int) -> FloatArray:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import numpy.typing as npt
@@ -609,6 +610,11 @@ def test_integer_samples_give_exactly_the_float32_features(
     want = compute_features(batch, spec)
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(profile_features(ProfileBatch.of(batch), spec), want)
+    # Samples in any memory layout (a strided view of message bytes, column-major) alike.
+    wide = np.zeros((n, width + 5), dtype)
+    wide[:, 2 : 2 + width] = profile.intensities
+    for layout in (wide[:, 2 : 2 + width], np.asfortranarray(profile.intensities)):
+        np.testing.assert_array_equal(profile_features(replace(profile, intensities=layout), spec), want)
 
 
 def test_integer_samples_over_several_chunks_and_a_wide_block() -> None:
