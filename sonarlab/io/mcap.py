@@ -118,7 +118,11 @@ __all__ = [
 MAGIC: Final = b"\x89MCAP0\r\n"
 METADATA_NAME: Final = "sonarlab"
 DEFAULT_RECORD_SIZE_LIMIT: Final = 1 << 30
-DEFAULT_BATCH_MESSAGES: Final = 2048
+DEFAULT_BATCH_MESSAGES: Final = 4096
+"""Messages decoded at once: a chunk of fewer than a quarter of this is joined with the next ones.
+4096 (about 5 MB of 1200-sample pings, 20 MB as float32) amortizes the decoder's per-batch cost
+(``benchmarks/bench_mcap.py``: 2048 decoded typical 1 MB chunks one by one and read ~10% slower);
+beyond it the float32 block outgrows the CPU cache and nothing is gained."""
 
 McapMessage = Literal["raw_sonar_image", "sonar_echo"]
 Compression = Literal["zstd", "lz4", "none"]
@@ -547,7 +551,8 @@ class McapLog(Log):
         topic: The topic to read; needed when the log holds several sonar topics.
         speed_of_sound: m/s; when left at 1500, the value stored by :func:`write_mcap` is used.
         progress: Show a progress bar while reading.
-        batch_messages: Messages decoded at once (memory grows with it; speed barely beyond).
+        batch_messages: Messages decoded at once (memory grows with it; speed barely beyond the
+            default, :data:`DEFAULT_BATCH_MESSAGES`).
         record_size_limit: Largest record or decompressed chunk, in bytes, that the reader will
             hold; larger lengths are treated as damage.
         prefetch: Read and decompress the next chunks in a worker thread while decoding (two
