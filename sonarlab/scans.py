@@ -64,6 +64,7 @@ settings runs and batches, never over pings.
 
 from __future__ import annotations
 
+import bisect
 import math
 import operator
 from collections import deque
@@ -477,21 +478,33 @@ class _Segment:
         us: FloatArray,
         ks: npt.NDArray[np.int64],
         add: Callable[[int, BoundaryReason], None],
+        turn: int | None = None,
     ) -> None:
-        """Take in the pings ``lo, lo + 1, ...`` with unwrapped angles ``us`` and turns ``ks``."""
+        """Take in the pings ``lo, lo + 1, ...`` with unwrapped angles ``us`` and turns ``ks``.
+
+        ``turn``: the caller knows that every ping has this turn count (spares two reductions).
+        """
         if us.shape[0] == 0:
             return
         # Most calls see no new turn: skip the accumulations then.
-        top, bottom = int(_MAX(ks)), int(_MIN(ks))
+        top, bottom = (turn, turn) if turn is not None else (int(_MAX(ks)), int(_MIN(ks)))
         if top > self.kmax:
             if self.direction >= 0:
-                grows = np.diff(np.maximum.accumulate(ks), prepend=self.kmax) > 0
-                self.up.extend((np.flatnonzero(grows & (ks > self.kmax)) + lo).tolist())
+                if (
+                    top == self.kmax + 1
+                ):  # one new turn: the running max grows once, where it is first reached
+                    self.up.append(lo + int((ks > self.kmax).argmax()))
+                else:
+                    grows = np.diff(np.maximum.accumulate(ks), prepend=self.kmax) > 0
+                    self.up.extend((np.flatnonzero(grows & (ks > self.kmax)) + lo).tolist())
             self.kmax = top
         if bottom < self.kmin:
             if self.direction <= 0:
-                falls = np.diff(np.minimum.accumulate(ks), prepend=self.kmin) < 0
-                self.down.extend((np.flatnonzero(falls & (ks < self.kmin)) + lo).tolist())
+                if bottom == self.kmin - 1:
+                    self.down.append(lo + int((ks < self.kmin).argmax()))
+                else:
+                    falls = np.diff(np.minimum.accumulate(ks), prepend=self.kmin) < 0
+                    self.down.extend((np.flatnonzero(falls & (ks < self.kmin)) + lo).tolist())
             self.kmin = bottom
         if not self.rotating:
             self.umax = max(self.umax, float(_MAX(us)))
@@ -575,6 +588,17 @@ class _Motion:
         k = self._cols.k.used
         add = self._add
         jitter = self._jitter
+        # The pings where the turn count changes (few: crossings of +-pi): a run of pings between
+        # two of them has one turn count, which spares the segments two reductions per run.
+        changes = (np.flatnonzero(k[lo + 1 - b : hi - b] != k[lo - b : hi - 1 - b]) + lo + 1).tolist()
+
+        def turn(first: int, stop: int) -> int | None:
+            at = bisect.bisect_right(changes, first)
+            if first >= stop or (at < len(changes) and changes[at] < stop):
+                return None
+            return int(k[first - b])
+
+        neg: FloatArray | None = None  # -u over lo .. hi - 1, for sweeps towards port
         i = lo
         width = _WINDOW_PINGS
         while i < hi:
@@ -604,18 +628,25 @@ class _Motion:
                 self._cur.take(i, seg[: h + 1], k[i - b : c + 1 - b], add)
             else:
                 direction = self._dir
-                v = seg * direction  # so that the running extreme is always a running max
-                top = np.maximum.accumulate(np.maximum(v, self._ext * direction))
+                if direction > 0:
+                    v = seg
+                else:  # so that the running extreme is always a running max
+                    if neg is None:
+                        neg = np.negative(u[lo - b : hi - b])
+                    v = neg[i - lo : j - lo]
+                ext = self._ext * direction
+                top = np.maximum.accumulate(np.maximum(v, ext))
                 back = top - v > jitter
                 h = int(back.argmax())  # the first ping back from the extreme by more, if back[h]
                 found = bool(back[h])
                 stop = i + h if found else j
-                at = v[: stop - i] == top[stop - i if found else stop - i - 1]
-                if at.any():
-                    # The extreme moved on (or was repeated) in this window: the pings up to it
-                    # are the open segment's; a prospective next segment starts there.
-                    e = stop - 1 - int(at[::-1].argmax())
-                    self._cur.take(i, seg[: e + 1 - i], k[i - b : e + 1 - b], add)
+                # The extreme moved on (or was repeated) in this window when the largest value
+                # before ``stop`` reaches it; its last ping then holds the extreme.
+                e = stop - 1 - int(v[stop - 1 - i :: -1].argmax()) if stop > i else i - 1
+                if stop > i and v[e - i] >= ext:
+                    # The pings up to it are the open segment's; a prospective next segment
+                    # starts there.
+                    self._cur.take(i, seg[: e + 1 - i], k[i - b : e + 1 - b], add, turn(i, e + 1))
                     self._ext_at = e
                     self._next = self._segment_at(e, -direction)
                     tail = e + 1
@@ -623,13 +654,15 @@ class _Motion:
                     tail = i
                 if not found:
                     self._ext = float(top[-1]) * direction
-                    self._next.take(tail, u[tail - b : j - b], k[tail - b : j - b], add)
+                    self._next.take(tail, u[tail - b : j - b], k[tail - b : j - b], add, turn(tail, j))
                     i = j
                     width *= 2
                     continue
                 c = stop
                 r = self._ext_at
-                self._next.take(tail, u[tail - b : c + 1 - b], k[tail - b : c + 1 - b], add)
+                self._next.take(
+                    tail, u[tail - b : c + 1 - b], k[tail - b : c + 1 - b], add, turn(tail, c + 1)
+                )
                 add(r + 1, "reversal")
                 self._dir = -direction
                 self._cur = self._next
