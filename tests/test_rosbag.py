@@ -1210,3 +1210,92 @@ def test_a_database_cut_in_its_free_pages_is_still_reported(tmp_path: Path) -> N
     (problem,) = log.problems
     assert problem.kind == "truncated"
     assert problem.offset == db.stat().st_size
+
+
+# -- the page reader of sqlite3 storage --------------------------------------------------------
+
+
+def _damage(kind: str, db: Path) -> None:
+    data = bytearray(db.read_bytes())
+    con = sqlite3.connect(db)
+    leaves = [
+        r[0]
+        for r in con.execute(
+            "SELECT pageno FROM dbstat WHERE name = 'messages' AND pagetype = 'leaf' ORDER BY pageno"
+        )
+    ]
+    (page,) = con.execute("PRAGMA page_size").fetchone()
+    con.close()
+    victim = leaves[2 * len(leaves) // 3]
+    at = (victim - 1) * page
+    if kind == "zeroed page":
+        data[at : at + page] = bytes(page)
+    elif kind == "flipped cell count":
+        data[at + 4] ^= 0x40
+    elif kind == "flipped record":
+        ptr = int.from_bytes(data[at + 8 : at + 10], "big")
+        data[at + ptr + 4] ^= 0x7F  # inside the record header of the page's first cell
+    db.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("damage", ["none", "zeroed page", "flipped cell count", "flipped record"])
+@pytest.mark.parametrize("batch_messages", [1, 5, 2000])
+def test_the_page_reader_reads_what_sqlite_reads(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, damage: str, batch_messages: int
+) -> None:
+    """Pings and problems are the same whether the rows come from the pages or from sqlite3,
+    also when the pages are damaged part way through (the page reader stops, sqlite3 goes on)."""
+    import sonarlab.io.rosbag as rosbag_module
+    from sonarlab.io import sqlitefile
+
+    pings = [sonar_batch(40, 1000, seed=s) for s in range(3)]  # about 3 messages a page
+    folder = write("ros2-sqlite3", tmp_path / "bag", pings)
+    (db,) = folder.glob("*.db3")
+    if damage != "none":
+        _damage(damage, db)
+    blocks = []
+    real = sqlitefile.SqliteFile.messages
+
+    def spy(self: Any, *args: Any) -> Any:
+        for block in real(self, *args):
+            blocks.append(block.ids.size)
+            yield block
+
+    def read() -> tuple[sl.Log, sl.PingBatch]:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", sl.DataWarning)
+            log = Rosbag2Log(folder, batch_messages=batch_messages)
+            return log, read_pings(log)
+
+    monkeypatch.setattr(sqlitefile.SqliteFile, "messages", spy)
+    log, got = read()
+    assert sum(blocks) > 0, "the page reader was used"
+    monkeypatch.setattr(rosbag_module, "_page_reader", lambda con, db: None)
+    plain_log, plain = read()
+    assert_same_pings(got, plain)
+    assert [(p.kind, p.message, p.count) for p in log.problems] == [
+        (p.kind, p.message, p.count) for p in plain_log.problems
+    ]
+    if damage == "none":
+        written = sl.PingBatch.concat(pings)
+        np.testing.assert_array_equal(got.t_ns, written.t_ns)
+        np.testing.assert_array_equal(got.intensities, written.intensities)
+        assert log.problems == ()
+        assert sum(blocks) == 120
+    else:
+        assert 0 < sum(blocks) < 120, "the pages before the damage were read by the page reader"
+
+
+def test_the_page_reader_is_not_used_beside_a_write_ahead_log(tmp_path: Path) -> None:
+    _, db = copy_folder(tmp_path)
+    con = sqlite3.connect(db)
+    con.execute("PRAGMA journal_mode = wal")
+    con.execute("DELETE FROM messages WHERE id IN (SELECT id FROM messages ORDER BY id LIMIT 4)")
+    con.commit()
+    # keep the write-ahead log: the main file alone still holds the deleted rows
+    shutil.copy(db.with_name(db.name + "-wal"), tmp_path / "wal")
+    con.close()
+    shutil.copy(tmp_path / "wal", db.with_name(db.name + "-wal"))
+    got = read_pings(sl.open_log(db))
+    full = read_pings(sl.open_log(SONARECHO2))
+    assert_same_pings(got, full.take(np.arange(4, len(full))))

@@ -20,10 +20,14 @@ ROS1 bags (:class:`Rosbag1Log`)
 
 ROS2 bags (:class:`Rosbag2Log`)
     A bag folder (with its ``metadata.yaml``, or without it: then every ``.db3`` or ``.mcap`` file
-    in the folder is read, in natural name order), or one ``.db3`` file of such a folder. sqlite3
-    storage is read with the standard ``sqlite3`` module (``SELECT id, timestamp, data FROM
-    messages WHERE topic_id = ? ORDER BY id`` in large ``fetchmany`` batches), so messages come in
-    the order they were recorded (row order). A ``.db3`` file needs no ``metadata.yaml``: its
+    in the folder is read, in natural name order), or one ``.db3`` file of such a folder. In sqlite3
+    storage the rows of the ``messages`` table are read straight from the file's pages with numpy
+    (:mod:`sonarlab.io.sqlitefile`; the standard ``sqlite3`` module is too slow per row), and
+    through ``sqlite3`` (``SELECT id, timestamp, data FROM messages WHERE topic_id = ? ORDER BY
+    id`` in ``fetchmany`` batches) from the first page the fast path does not expect on (damage,
+    or a layout it does not read) and for files that were cut or have a journal beside them.
+    Either way messages come in the order they were recorded (row order). A ``.db3`` file needs
+    no ``metadata.yaml``: its
     ``topics`` table names the topics and types, and bags written by rosbags or ROS 2 Iron and
     newer hold message definitions and the bag metadata (with ``custom_data``) in the database
     too, so a missing ``metadata.yaml`` is not reported as a problem. The pings of MCAP storage
@@ -109,6 +113,7 @@ from sonarlab.io.messages import (
     normalize_type,
 )
 from sonarlab.io.rosmsg import Packed
+from sonarlab.io.sqlitefile import PageFormatError, SqliteFile
 from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, ProblemKind, TimeSource, TopicInfo
 
 __all__ = [
@@ -1373,28 +1378,74 @@ class _Database(sqlite3.Connection):
 
 @dataclass(frozen=True, slots=True)
 class _RowBlock:
-    """Fetched rows of a ROS2 sqlite3 bag: their data joined, lengths, log times and row ids."""
+    """Rows of a ROS2 sqlite3 bag: row ``i``'s data is ``buf[starts[i]:ends[i]]``; log times, row ids."""
 
-    data: bytes
-    lengths: npt.NDArray[np.int64]
+    buf: npt.NDArray[np.uint8]
+    starts: npt.NDArray[np.int64]
+    ends: npt.NDArray[np.int64]
     t_log: npt.NDArray[np.int64]
-    ids: tuple[int, ...]
+    ids: npt.NDArray[np.int64]
+
+
+def _compact(block: _RowBlock) -> _RowBlock:
+    """The block with its messages copied to a fixed stride, if they are of about one length.
+
+    Rows read from pages lie between cell headers; at a fixed stride the decoder reads every
+    field through strided views. One fancy index over a sliding window copies each message
+    with one ``memcpy``.
+    """
+    lengths = block.ends - block.starts
+    if lengths.size < 2:
+        return block
+    width = int(lengths.max())
+    if width == 0 or width * lengths.size > 2 * int(lengths.sum()) + (1 << 16):
+        return block
+    buf = block.buf
+    if int(block.starts.max()) + width > buf.size:
+        buf = np.concatenate([buf, np.zeros(width, np.uint8)])
+    rows = np.lib.stride_tricks.sliding_window_view(buf, width)[block.starts]
+    starts = np.arange(lengths.size, dtype=np.int64) * width
+    return _RowBlock(rows.reshape(-1), starts, starts + lengths, block.t_log, block.ids)
 
 
 def _sqlite_batch(
     blocks: list[_RowBlock], db: Path
 ) -> tuple[Packed, npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]:
-    """Messages (in place in one buffer), log times and a locator of rows of fetched blocks."""
-    data = blocks[0].data if len(blocks) == 1 else b"".join([b.data for b in blocks])
-    lengths = np.concatenate([b.lengths for b in blocks])
-    ends = np.cumsum(lengths)
-    ids = [i for b in blocks for i in b.ids]
+    """Messages (in place in one buffer), log times and a locator of rows of blocks."""
+    if len(blocks) == 1:
+        b = blocks[0]
+        buf, starts, ends = b.buf, b.starts, b.ends
+    else:
+        shift = np.cumsum([0] + [b.buf.size for b in blocks[:-1]])
+        buf = np.concatenate([b.buf for b in blocks])
+        starts = np.concatenate([b.starts + d for b, d in zip(blocks, shift, strict=True)])
+        ends = np.concatenate([b.ends + d for b, d in zip(blocks, shift, strict=True)])
+    ids = np.concatenate([b.ids for b in blocks])
 
     def where(i: int) -> tuple[str, int | None]:
-        return f"in row id {ids[i]} of {db.name}", None
+        return f"in row id {int(ids[i])} of {db.name}", None
 
-    raw = Packed(np.frombuffer(data, dtype=np.uint8), ends - lengths, ends)
-    return raw, np.concatenate([b.t_log for b in blocks]), where
+    return Packed(buf, starts, ends), np.concatenate([b.t_log for b in blocks]), where
+
+
+def _page_reader(con: sqlite3.Connection, db: Path) -> tuple[SqliteFile, int] | None:
+    """The file's pages and the root page of its ``messages`` table, if the fast path can read them."""
+    if _db_is_short(db):
+        return None
+    try:
+        columns = [
+            (str(r[1]).lower(), str(r[2]).upper(), int(r[5]))
+            for r in con.execute("PRAGMA table_info(messages)").fetchall()
+        ]
+        roots = con.execute(
+            "SELECT rootpage FROM sqlite_master WHERE type = 'table' AND name = 'messages'"
+        ).fetchall()
+        expected = [("id", "INTEGER", 1), ("topic_id", "INTEGER", 0), ("timestamp", "INTEGER", 0)]
+        if columns[:3] != expected or [c[0] for c in columns[3:]] != ["data"] or len(roots) != 1:
+            return None
+        return SqliteFile(db), int(roots[0][0])
+    except (*_SQLITE_ERRORS, PageFormatError, OSError, IndexError, TypeError, ValueError):
+        return None
 
 
 @functools.lru_cache(maxsize=16)
@@ -1886,8 +1937,7 @@ class Rosbag2Log(_BagLog):
             try:
                 pending: list[_RowBlock] = []
                 n_pending = 0
-                for rows in self._rows(con, db, tid):
-                    block = self._row_block(rows, db)
+                for block in self._blocks(con, db, tid):
                     pending.append(block)
                     n_pending += len(block.ids)
                     if n_pending >= self.batch_messages:
@@ -1908,6 +1958,28 @@ class Rosbag2Log(_BagLog):
                     topic=self._topic_name,
                 )
 
+    def _blocks(self, con: sqlite3.Connection, db: Path, tid: int) -> Iterator[_RowBlock]:
+        """The topic's rows of one storage file: from its pages, then through ``sqlite3``.
+
+        ``sqlite3`` takes over from the first row the page reader does not expect (and reports
+        it), or reads the whole file when the page reader cannot.
+        """
+        next_id = -(2**63)
+        fast = _page_reader(con, db)
+        if fast is not None:
+            file, root = fast
+            try:
+                for b in file.messages(root, tid, self.batch_messages):
+                    if b.ids.size:
+                        next_id = int(b.ids[-1]) + 1
+                        yield _compact(_RowBlock(b.buf, b.starts, b.ends, b.t_log, b.ids))
+            except (PageFormatError, OSError):
+                pass
+            else:
+                return
+        for rows in self._rows(con, db, tid, next_id):
+            yield self._row_block(rows, db)
+
     def _row_block(self, rows: list[Any], db: Path) -> _RowBlock:
         """One fetch of rows, their blobs joined; malformed rows become problems.
 
@@ -1925,8 +1997,10 @@ class Rosbag2Log(_BagLog):
             good = self._good_rows(rows, db)
             ids, stamps, raw = zip(*good, strict=True) if good else ((), (), ())
             t_log = np.array(stamps, dtype=np.int64)
-        lengths = np.fromiter(map(len, raw), dtype=np.int64, count=len(raw))
-        return _RowBlock(b"".join(raw), lengths, t_log, ids)
+        ends = np.cumsum(np.fromiter(map(len, raw), dtype=np.int64, count=len(raw)))
+        starts = ends - np.diff(ends, prepend=0)
+        buf = np.frombuffer(b"".join(raw), dtype=np.uint8)
+        return _RowBlock(buf, starts, ends, t_log, np.array(ids, dtype=np.int64))
 
     def _good_rows(self, rows: list[Any], db: Path) -> list[Any]:
         good = []
@@ -1946,12 +2020,13 @@ class Rosbag2Log(_BagLog):
             )
         return good
 
-    def _rows(self, con: sqlite3.Connection, db: Path, tid: int) -> Iterator[list[Any]]:
-        """The topic's rows in id order, in batches, reading around damaged pages."""
+    def _rows(
+        self, con: sqlite3.Connection, db: Path, tid: int, next_id: int = -(2**63)
+    ) -> Iterator[list[Any]]:
+        """The topic's rows from id ``next_id`` on, in id order, in batches, reading around damaged pages."""
         query = "SELECT id, timestamp, data FROM messages WHERE topic_id = ? AND id >= ? ORDER BY id"
         fetch = min(_FETCH_ROWS, self.batch_messages)
         size = fetch
-        next_id = -(2**63)
         cursor: sqlite3.Cursor | None = None
         good_singles = 0
         while True:

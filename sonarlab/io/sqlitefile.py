@@ -1,0 +1,382 @@
+"""The rows of a ROS2 bag's ``messages`` table read straight from the SQLite file, with numpy.
+
+The standard ``sqlite3`` module builds a Python tuple, an int and a bytes object for every row,
+and that alone takes about as long as rosbags' whole iteration over a bag. A bag's ``messages``
+table is a plain table B-tree, and SQLite's file format is documented and stable
+(https://www.sqlite.org/fileformat2.html). This module reads it directly: the interior pages are
+walked (a few per thousand rows) to list the leaf pages in row id order, then leaf pages are read
+a block at a time and every cell of the block is parsed at once with numpy. The message blobs
+are left where they lie in the block, and the decoder reads them in place.
+
+What it handles: any page size, reserved bytes at the end of pages, auto-vacuum files (their
+pointer-map pages are never part of the tree), cells whose payload spills to overflow pages,
+varints of any length, integers of every serial type, and several topics interleaved.
+
+It is only a fast path. It checks every structure it reads (page types, cell bounds, record
+headers that must add up to the payload exactly, increasing row ids, page numbers inside the
+file, no cycles) and raises :class:`PageFormatError` on the first thing it does not expect; the
+caller then reads the rest of the file through ``sqlite3``, which reports damage its own way.
+It is not used for a file with a hot journal or a write-ahead log beside it (SQLite's view of
+the rows would include them), for a file shorter than its header states, or for a table whose
+columns are not ``id INTEGER PRIMARY KEY, topic_id, timestamp, data``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["MessageBlock", "PageFormatError", "SqliteFile"]
+
+_MAGIC: Final = b"SQLite format 3\x00"
+_LEAF: Final = 0x0D
+_INTERIOR: Final = 0x05
+_BLOCK_BYTES: Final = 8 << 20
+_MAX_DEPTH: Final = 64
+_COLUMNS: Final = ("id", "topic_id", "timestamp", "data")
+
+# Bytes in the record body of serial types 0..11 (10 and 11 are reserved: never valid).
+_SIZES: Final = np.array([0, 1, 2, 3, 4, 6, 8, 8, 0, 0, -1, -1], dtype=np.int64)
+
+
+class PageFormatError(Exception):
+    """A structure of the file is not what the fast path expects (damaged, or an unusual layout)."""
+
+
+@dataclass(frozen=True, slots=True)
+class MessageBlock:
+    """Rows of one topic from a block of leaf pages: ``data`` of row ``i`` is ``buf[starts[i]:ends[i]]``."""
+
+    buf: npt.NDArray[np.uint8]
+    starts: npt.NDArray[np.int64]
+    ends: npt.NDArray[np.int64]
+    t_log: npt.NDArray[np.int64]
+    ids: npt.NDArray[np.int64]
+
+
+def _u16(buf: npt.NDArray[np.uint8], pos: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    out: npt.NDArray[np.int64] = (buf[pos].astype(np.int64) << 8) | buf[pos + 1]
+    return out
+
+
+def _u32(buf: npt.NDArray[np.uint8], pos: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    out: npt.NDArray[np.int64] = buf[pos[:, None] + np.arange(4)].view(">u4")[:, 0].astype(np.int64)
+    return out
+
+
+def _varints(
+    buf: npt.NDArray[np.uint8], pos: npt.NDArray[np.int64]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """Values and byte lengths of the SQLite varints starting at ``pos`` (big-endian, 1 to 9 bytes).
+
+    Each round reads one more byte of only the varints not yet ended. Bytes past the end of
+    ``buf`` read as zero; the caller checks the lengths against its bounds.
+    """
+    last = buf.size - 1
+    first = buf[np.minimum(pos, last)]
+    value = (first & 0x7F).astype(np.uint64)
+    length = np.ones(pos.size, np.int64)
+    todo = np.flatnonzero(first >= 0x80)
+    for k in range(1, 9):
+        if todo.size == 0:
+            break
+        at = pos[todo] + k
+        byte = np.where(at <= last, buf[np.minimum(at, last)], 0).astype(np.uint64)
+        if k == 8:  # the ninth byte gives all its eight bits
+            value[todo] = (value[todo] << np.uint64(8)) | byte
+        else:
+            value[todo] = (value[todo] << np.uint64(7)) | (byte & np.uint64(0x7F))
+        length[todo] += 1
+        todo = todo[byte >= 0x80] if k < 8 else todo[:0]
+    return value.view(np.int64), length
+
+
+def _integers(
+    buf: npt.NDArray[np.uint8], pos: npt.NDArray[np.int64], types: npt.NDArray[np.int64]
+) -> npt.NDArray[np.int64]:
+    """Record integers of serial types 1..6, 8 and 9 at ``pos`` (big-endian two's complement)."""
+    out = np.zeros(pos.size, np.int64)
+    out[types == 9] = 1
+    size = _SIZES[np.minimum(types, 11)]
+    for s in np.unique(size[(types >= 1) & (types <= 6)]).tolist():
+        sel = np.flatnonzero(size == s) if s != 8 or not (size == 8).all() else slice(None)
+        raw = buf[pos[sel][:, None] + np.arange(s)]
+        if s in (1, 2, 4, 8):
+            out[sel] = raw.view(f">i{s}")[:, 0]
+        else:  # 3 or 6 bytes: sign-extend through the top of an int64
+            wide = np.zeros((raw.shape[0], 8), np.uint8)
+            wide[:, 8 - s :] = raw
+            out[sel] = wide.view(">i8")[:, 0] << (64 - 8 * s) >> (64 - 8 * s)
+    return out
+
+
+class SqliteFile:
+    """The table B-trees of one SQLite database file, read without SQLite.
+
+    Args:
+        path: The database file.
+
+    Raises:
+        PageFormatError: it is not a database this reader can read safely (see the module).
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        size = path.stat().st_size
+        for side in ("-wal", "-journal"):
+            other = path.with_name(path.name + side)
+            if other.exists() and other.stat().st_size > 0:
+                raise PageFormatError(f"{other.name} lies beside the database")
+        with path.open("rb") as f:
+            head = f.read(100)
+        if len(head) < 100 or head[:16] != _MAGIC:
+            raise PageFormatError("no SQLite header")
+        page = int.from_bytes(head[16:18], "big")
+        page = 65536 if page == 1 else page
+        if page < 512 or page & (page - 1):
+            raise PageFormatError(f"page size {page}")
+        reserved = head[20]
+        self.page_size = page
+        self.usable = page - reserved
+        if self.usable < 480:
+            raise PageFormatError(f"usable page size {self.usable}")
+        if size % page:
+            raise PageFormatError("the file is not a whole number of pages")
+        self.n_pages = size // page
+        stated = int.from_bytes(head[28:32], "big")
+        if head[24:28] == head[92:96] and stated and stated != self.n_pages:
+            raise PageFormatError(f"the header states {stated} pages, the file holds {self.n_pages}")
+        self._max_local = self.usable - 35
+        self._min_local = (self.usable - 12) * 32 // 255 - 23
+
+    # -- pages ------------------------------------------------------------------------------
+
+    def _read_pages(
+        self, fd: int, pages: npt.NDArray[np.int64]
+    ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]:
+        """The given pages in one buffer, and the offset of each page in it.
+
+        Pages that lie close together are read as one span (with the pages between them).
+        """
+        ps = self.page_size
+        if pages.size == 0:
+            return np.empty(0, np.uint8), np.empty(0, np.int64)
+        if (pages < 1).any() or (pages > self.n_pages).any():
+            raise PageFormatError("a page number outside the file")
+        lo, hi = int(pages.min()), int(pages.max())
+        if hi - lo + 1 <= 2 * pages.size + 16:
+            data = os.pread(fd, (hi - lo + 1) * ps, (lo - 1) * ps)
+            if len(data) != (hi - lo + 1) * ps:
+                raise PageFormatError("the file is shorter than it was")
+            return np.frombuffer(data, dtype=np.uint8), (pages - lo) * ps
+        order = np.unique(pages)
+        breaks = np.flatnonzero(np.diff(order) > 8) + 1
+        parts: list[bytes] = []
+        offsets = np.empty(order.size, np.int64)
+        at = 0
+        for run in np.split(order, breaks):
+            first, last = int(run[0]), int(run[-1])
+            data = os.pread(fd, (last - first + 1) * ps, (first - 1) * ps)
+            if len(data) != (last - first + 1) * ps:
+                raise PageFormatError("the file is shorter than it was")
+            offsets[np.searchsorted(order, run)] = at + (run - first) * ps
+            parts.append(data)
+            at += len(data)
+        return np.frombuffer(b"".join(parts), dtype=np.uint8), offsets[np.searchsorted(order, pages)]
+
+    def _cells(
+        self, buf: npt.NDArray[np.uint8], base: npt.NDArray[np.int64], kind: int, header: int
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Offsets in ``buf`` of every cell of the pages at ``base``, and the page of each cell."""
+        if (buf[base] != kind).any():
+            bad = int(np.flatnonzero(buf[base] != kind)[0])
+            raise PageFormatError(f"page type {int(buf[base[bad]])}, expected {kind}")
+        ncell = _u16(buf, base + 3)
+        if (header + 2 * ncell > self.usable).any():
+            raise PageFormatError("a cell count larger than the page")
+        total = int(ncell.sum())
+        which = np.repeat(np.arange(base.size), ncell)
+        first = np.cumsum(ncell) - ncell
+        k = np.arange(total) - first[which]
+        ptr = _u16(buf, base[which] + header + 2 * k)
+        if ((ptr < header + 2 * ncell[which]) | (ptr >= self.usable)).any():
+            raise PageFormatError("a cell pointer outside its page")
+        return base[which] + ptr, which
+
+    def leaves(self, root: int) -> npt.NDArray[np.int64]:
+        """The leaf pages of the table B-tree at page ``root``, in row id order."""
+        with self.path.open("rb") as f:
+            fd = f.fileno()
+            level = np.array([root], np.int64)
+            seen = 0
+            for _ in range(_MAX_DEPTH):
+                # the tree is balanced: if the level's first page is a leaf, all are (which
+                # reading them checks); else the level is read whole for its children
+                if (level < 1).any() or (level > self.n_pages).any():
+                    raise PageFormatError("a page number outside the file")
+                if (level == 1).any():
+                    raise PageFormatError("page 1 inside a table other than the schema")
+                kind = os.pread(fd, 1, (int(level[0]) - 1) * self.page_size)
+                if kind == bytes([_LEAF]):
+                    return level
+                buf, base = self._read_pages(fd, level)
+                if not (buf[base] == _INTERIOR).all():
+                    raise PageFormatError("a tree level mixing leaf and interior pages")
+                cells, which = self._cells(buf, base, _INTERIOR, 12)
+                if (cells + 4 > base[which] + self.usable).any():
+                    raise PageFormatError("a cell running past its page")
+                left = _u32(buf, cells)
+                right = _u32(buf, base + 8)
+                # each page's children: its cells' left pointers in order, then its right-most one
+                ncell = np.bincount(which, minlength=base.size)
+                at = np.cumsum(ncell + 1)
+                children = np.empty(int(at[-1]), np.int64)
+                slot = np.ones(children.size, bool)
+                slot[at - 1] = False
+                children[slot] = left
+                children[at - 1] = right
+                seen += level.size
+                if seen + children.size > self.n_pages:
+                    raise PageFormatError("the tree has more pages than the file (a cycle)")
+                level = children
+        raise PageFormatError("the tree is deeper than any real table")
+
+    # -- rows -------------------------------------------------------------------------------
+
+    def messages(self, root: int, topic_id: int, batch_rows: int) -> Iterator[MessageBlock]:
+        """The rows of ``topic_id`` in the ``messages`` table at page ``root``, in id order.
+
+        Blocks of leaf pages are read so that each block holds about ``batch_rows`` rows of the
+        topic (at most 8 MiB of pages at a time).
+        """
+        leaves = self.leaves(root)
+        last_id = None
+        rows_seen, pages_seen = 0, 0
+        max_pages = max(_BLOCK_BYTES // self.page_size, 1)
+        with self.path.open("rb") as f:
+            fd = f.fileno()
+            i = 0
+            while i < leaves.size:
+                if pages_seen:
+                    # a few pages more than the estimate, so one block is one batch (no joining)
+                    per_page = max(rows_seen / pages_seen, 0.05)
+                    take = int(min(np.ceil(batch_rows / per_page) + 2, max_pages))
+                else:
+                    take = 8  # a first look at how many rows of the topic a page holds
+                block = leaves[i : i + take]
+                i += block.size
+                buf, base = self._read_pages(fd, block)
+                out = self._rows(fd, buf, base, topic_id)
+                if out.ids.size:
+                    if last_id is not None and out.ids[0] <= last_id:
+                        raise PageFormatError("row ids out of order between leaf pages")
+                    last_id = int(out.ids[-1])
+                rows_seen += out.ids.size
+                pages_seen += block.size
+                yield out
+
+    def _rows(
+        self, fd: int, buf: npt.NDArray[np.uint8], base: npt.NDArray[np.int64], topic_id: int
+    ) -> MessageBlock:
+        cells, which = self._cells(buf, base, _LEAF, 8)
+        end_page = base[which] + self.usable
+        payload, n1 = _varints(buf, cells)
+        rowid, n2 = _varints(buf, cells + n1)
+        start = cells + n1 + n2
+        if (n1 == 0).any() or (payload < 0).any() or (start > end_page).any():
+            raise PageFormatError("a malformed cell")
+        if rowid.size > 1 and (np.diff(rowid) <= 0).any():
+            raise PageFormatError("row ids out of order in a leaf page")
+        local = payload.copy()
+        spill = payload > self._max_local
+        if spill.any():
+            u, m = self.usable, self._min_local
+            k = m + (payload[spill] - m) % (u - 4)
+            local[spill] = np.where(k <= self._max_local, k, m)
+        if (start + local + 4 * spill > end_page).any():
+            raise PageFormatError("a cell running past its page")
+        hsize, n3 = _varints(buf, start)
+        at = start + n3
+        types = []
+        for _ in _COLUMNS:
+            t, n = _varints(buf, at)
+            types.append(t)
+            at = at + n
+        t_id, t_topic, t_stamp, t_data = types
+        if ((at - start) != hsize).any() or (hsize > local).any():
+            raise PageFormatError("a record header that does not fit its cell")
+        if (t_id != 0).any():
+            raise PageFormatError("an id stored in the record (not the row id)")
+        ints = (t_topic >= 1) & (t_topic <= 9) & (t_topic != 7)
+        ints &= (t_stamp >= 1) & (t_stamp <= 9) & (t_stamp != 7)
+        if not ints.all():
+            raise PageFormatError("a topic id or timestamp that is not an integer")
+        if ((t_data < 12) | (t_data % 2 == 1)).any():
+            raise PageFormatError("data that is not a BLOB")
+        s_topic, s_stamp = _SIZES[t_topic], _SIZES[t_stamp]
+        length = (t_data - 12) // 2
+        if (hsize + s_topic + s_stamp + length != payload).any():
+            raise PageFormatError("a record whose columns do not add up to its payload")
+        body = start + hsize
+        keep = np.flatnonzero(_integers(buf, body, t_topic) == topic_id)
+        if keep.size == 0:
+            return MessageBlock(np.empty(0, np.uint8), *(np.empty(0, np.int64),) * 4)
+        stamps = _integers(buf, body[keep] + s_topic[keep], t_stamp[keep])
+        data_at = body[keep] + s_topic[keep] + s_stamp[keep]
+        data_len = length[keep]
+        ids = rowid[keep]
+        spilled = np.flatnonzero(spill[keep])
+        if spilled.size == 0:
+            return MessageBlock(buf, data_at, data_at + data_len, stamps, ids)
+        return self._with_overflow(fd, buf, keep, spilled, start, local, data_at, data_len, stamps, ids)
+
+    def _with_overflow(
+        self,
+        fd: int,
+        buf: npt.NDArray[np.uint8],
+        keep: npt.NDArray[np.int64],
+        spilled: npt.NDArray[np.int64],
+        start: npt.NDArray[np.int64],
+        local: npt.NDArray[np.int64],
+        data_at: npt.NDArray[np.int64],
+        data_len: npt.NDArray[np.int64],
+        stamps: npt.NDArray[np.int64],
+        ids: npt.NDArray[np.int64],
+    ) -> MessageBlock:
+        """Rows of which some spill to overflow pages: those are gathered after the block."""
+        extra: list[bytes] = []
+        at = buf.size
+        starts, ends = data_at.copy(), data_at + data_len
+        for j in spilled.tolist():
+            c = int(keep[j])
+            local_end = int(start[c] + local[c])
+            if data_at[j] > local_end:
+                raise PageFormatError("a record header spilling to an overflow page")
+            head = buf[int(data_at[j]) : local_end].tobytes()
+            need = int(data_len[j]) - len(head)
+            page = int.from_bytes(buf[local_end : local_end + 4].tobytes(), "big")
+            parts = [head]
+            hops = 0
+            while need > 0:
+                if not 2 <= page <= self.n_pages or hops > self.n_pages:
+                    raise PageFormatError("an overflow chain leaving the file")
+                raw = os.pread(fd, self.page_size, (page - 1) * self.page_size)
+                if len(raw) != self.page_size:
+                    raise PageFormatError("the file is shorter than it was")
+                part = raw[4 : 4 + min(need, self.usable - 4)]
+                parts.append(part)
+                need -= len(part)
+                page = int.from_bytes(raw[:4], "big")
+                hops += 1
+            whole = b"".join(parts)
+            extra.append(whole)
+            starts[j], ends[j] = at, at + len(whole)
+            at += len(whole)
+        joined = np.concatenate([buf, np.frombuffer(b"".join(extra), dtype=np.uint8)])
+        return MessageBlock(joined, starts, ends, stamps, ids)

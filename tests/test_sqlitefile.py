@@ -1,0 +1,253 @@
+"""The page reader of ROS2 sqlite3 storage against SQLite itself, on files SQLite writes.
+
+Every layout the reader claims to handle (page sizes, auto-vacuum, overflow pages, varints and
+integers of every width, several topics, deleted rows, VACUUM) is written by ``sqlite3`` and read
+both ways; damaged files must either give exactly what SQLite gives or raise
+:class:`PageFormatError` (the caller then reads through SQLite).
+"""
+
+from __future__ import annotations
+
+import random
+import sqlite3
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sonarlab.io.sqlitefile import PageFormatError, SqliteFile, _integers, _varints
+
+SCHEMA = (
+    "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
+    "timestamp INTEGER NOT NULL, data BLOB NOT NULL)"
+)
+Row = tuple[int, int, bytes]
+
+
+def make_db(
+    path: Path,
+    rows: Sequence[tuple[int | None, int, int, bytes]],
+    *,
+    page_size: int = 4096,
+    auto_vacuum: int = 0,
+    delete: list[int] | None = None,
+    vacuum: bool = False,
+    index: bool = True,
+) -> int:
+    """Write a ``messages`` table with SQLite; the root page of the table."""
+    con = sqlite3.connect(path)
+    con.execute(f"PRAGMA page_size = {page_size}")
+    con.execute(f"PRAGMA auto_vacuum = {auto_vacuum}")
+    con.execute(SCHEMA)
+    if index:
+        con.execute("CREATE INDEX timestamp_idx ON messages (timestamp ASC)")
+    con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", rows)
+    if delete:
+        con.executemany("DELETE FROM messages WHERE id = ?", [(i,) for i in delete])
+    con.commit()
+    if vacuum:
+        con.execute("VACUUM")
+    (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
+    con.close()
+    return int(root)
+
+
+def by_sqlite(path: Path, topic: int) -> list[Row]:
+    con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+    try:
+        return con.execute(
+            "SELECT id, timestamp, data FROM messages WHERE topic_id = ? ORDER BY id", (topic,)
+        ).fetchall()
+    finally:
+        con.close()
+
+
+def by_pages(path: Path, root: int, topic: int, batch: int = 64) -> list[Row]:
+    out: list[Row] = []
+    for b in SqliteFile(path).messages(root, topic, batch):
+        assert b.starts.dtype == b.ends.dtype == b.t_log.dtype == b.ids.dtype == np.int64
+        assert (b.starts <= b.ends).all() and (b.ends <= b.buf.size).all()
+        out += [
+            (int(i), int(t), b.buf[s:e].tobytes())
+            for i, t, s, e in zip(b.ids, b.t_log, b.starts, b.ends, strict=True)
+        ]
+    return out
+
+
+def test_varints_of_every_length() -> None:
+    values = [0, 1, 127, 128, 2**14 - 1, 2**14, 2**21, 2**28 - 1, 2**28, 2**35, 2**49, 2**56 - 1, 2**56]
+    values += [2**63 - 1, -1, -(2**63)]
+    enc = bytearray()
+    starts = []
+    for v in values:
+        starts.append(len(enc))
+        u = v % 2**64
+        if u >= 2**56:  # nine bytes: eight of seven bits, then a whole byte
+            enc += bytes(((u >> (8 + 7 * (7 - k))) & 0x7F) | 0x80 for k in range(8)) + bytes([u & 0xFF])
+            continue
+        groups = [u & 0x7F]
+        u >>= 7
+        while u:
+            groups.append(u & 0x7F)
+            u >>= 7
+        enc += bytes([g | 0x80 for g in reversed(groups[1:])] + [groups[0]])
+    got, lengths = _varints(np.frombuffer(bytes(enc), np.uint8), np.array(starts, np.int64))
+    assert got.tolist() == values
+    assert (np.diff(np.append(starts, len(enc))) == lengths).all()
+
+
+@pytest.mark.parametrize(
+    "value", [0, 1, -1, 127, -128, 300, -32768, 2**23 - 1, -(2**23), 2**31, -(2**47), 2**63 - 1]
+)
+def test_integers_of_every_serial_type(value: int) -> None:
+    size = next(s for s in (1, 2, 3, 4, 6, 8) if -(2 ** (8 * s - 1)) <= value < 2 ** (8 * s - 1))
+    serial = {1: 1, 2: 2, 3: 3, 4: 4, 6: 5, 8: 6}[size]
+    raw = np.frombuffer(b"\xaa" + value.to_bytes(size, "big", signed=True) + b"\x55" * 8, np.uint8)
+    assert _integers(raw, np.array([1]), np.array([serial])).tolist() == [value]
+    assert _integers(raw, np.array([1, 1]), np.array([8, 9])).tolist() == [0, 1]
+
+
+def test_a_bag_sized_table_reads_as_sqlite_does(tmp_path: Path) -> None:
+    rng = random.Random(1)
+    rows = [(None, 1 + i % 3, 1_700_000_000_000_000_000 + i * 1000, rng.randbytes(1300)) for i in range(3000)]
+    db = tmp_path / "b.db3"
+    root = make_db(db, rows)
+    for topic in (1, 2, 3, 4):
+        assert by_pages(db, root, topic, batch=500) == by_sqlite(db, topic)
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    page_size=st.sampled_from([512, 1024, 4096, 8192, 65536]),
+    auto_vacuum=st.sampled_from([0, 1, 2]),
+    sizes=st.lists(st.integers(0, 20_000) | st.integers(0, 40), min_size=0, max_size=60),
+    topics=st.integers(1, 3),
+    big_ids=st.booleans(),
+    delete_every=st.sampled_from([0, 2, 3, 7]),
+    vacuum=st.booleans(),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_any_layout_reads_as_sqlite_does(
+    tmp_path_factory: pytest.TempPathFactory,
+    page_size: int,
+    auto_vacuum: int,
+    sizes: list[int],
+    topics: int,
+    big_ids: bool,
+    delete_every: int,
+    vacuum: bool,
+    seed: int,
+) -> None:
+    rng = random.Random(seed)
+    stamps = [
+        rng.choice([rng.randrange(-(2**63), 2**63), rng.randrange(-300, 300), rng.randrange(2**40)])
+        for _ in sizes
+    ]
+    ids: list[int | None] = [None] * len(sizes)
+    if big_ids:
+        ids = [i - 2**61 for i in sorted(rng.sample(range(2**62), len(sizes)))]
+    rows = [
+        (i, rng.choice([0, 1, 2, 300, -5][: topics + 1]), t, rng.randbytes(n))
+        for i, t, n in zip(ids, stamps, sizes, strict=True)
+    ]
+    db = tmp_path_factory.mktemp("db") / "x.db3"
+    con_ids = [int(r[0]) for r in rows] if big_ids else list(range(1, len(rows) + 1))  # type: ignore[arg-type]
+    delete = [i for k, i in enumerate(con_ids) if delete_every and k % delete_every == 0]
+    root = make_db(db, rows, page_size=page_size, auto_vacuum=auto_vacuum, delete=delete, vacuum=vacuum)
+    for topic in (0, 1, 2, 300, -5):
+        assert by_pages(db, root, topic, batch=rng.choice([1, 7, 100])) == by_sqlite(db, topic)
+
+
+def test_blocks_hold_about_one_batch(tmp_path: Path) -> None:
+    rows = [(None, 1, i, bytes(1000)) for i in range(5000)]
+    db = tmp_path / "b.db3"
+    root = make_db(db, rows)
+    sizes = [b.ids.size for b in SqliteFile(db).messages(root, 1, 1000)]
+    assert sum(sizes) == 5000
+    assert all(s >= 1000 for s in sizes[1:-1])
+    assert max(sizes) < 1100
+
+
+def damaged_copies(db: Path, tmp: Path, n: int, seed: int) -> list[Path]:
+    rng = random.Random(seed)
+    data = db.read_bytes()
+    out = []
+    for k in range(n):
+        bad = bytearray(data)
+        for _ in range(rng.choice([1, 1, 2, 8])):
+            at = rng.randrange(100, len(bad))
+            bad[at] = rng.choice([0, 0xFF, bad[at] ^ (1 << rng.randrange(8))])
+        path = tmp / f"bad{k}.db3"
+        path.write_bytes(bytes(bad))
+        out.append(path)
+    return out
+
+
+def test_damage_gives_what_sqlite_gives_or_an_error(tmp_path: Path) -> None:
+    """A flipped byte either reads exactly as SQLite reads it, or stops the fast path."""
+    rng = random.Random(7)
+    rows = [(None, 1 + i % 2, 10**18 + i, rng.randbytes(rng.choice([50, 700, 5000]))) for i in range(400)]
+    db = tmp_path / "good.db3"
+    root = make_db(db, rows, page_size=1024)
+    stopped = agreed = 0
+    for path in damaged_copies(db, tmp_path, 150, seed=3):
+        try:
+            expected = by_sqlite(path, 1)
+        except sqlite3.DatabaseError:
+            expected = None
+        try:
+            got = by_pages(path, root, 1)
+        except PageFormatError:
+            stopped += 1
+            continue
+        # SQLite may refuse a page it cannot parse where the page reader found nothing wrong
+        # with the rows it needs; where SQLite reads the rows, both give the same
+        if expected is not None:
+            assert got == expected, path
+            agreed += 1
+    assert stopped > 0 and agreed > 0
+
+
+def test_files_it_does_not_read(tmp_path: Path) -> None:
+    db = tmp_path / "x.db3"
+    make_db(db, [(None, 1, 1, b"a")])
+    (tmp_path / "x.db3-wal").write_bytes(b"\x01" * 32)
+    with pytest.raises(PageFormatError, match="wal"):
+        SqliteFile(db)
+    (tmp_path / "x.db3-wal").unlink()
+    SqliteFile(db)
+    cut = tmp_path / "cut.db3"
+    cut.write_bytes(db.read_bytes()[:-100])
+    with pytest.raises(PageFormatError, match="whole number of pages"):
+        SqliteFile(cut)
+    text = tmp_path / "t.db3"
+    text.write_bytes(b"not a database at all" * 50)
+    with pytest.raises(PageFormatError, match="header"):
+        SqliteFile(text)
+
+
+def test_rows_that_are_not_a_bags(tmp_path: Path) -> None:
+    """Text data, a real timestamp or an id kept in the record stop the fast path."""
+    for value, what in [("text", "BLOB"), (1.5, "integer")]:
+        db = tmp_path / f"{what}.db3"
+        con = sqlite3.connect(db)
+        con.execute("CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, timestamp, data)")
+        row = (1, 1, 5, value) if what == "BLOB" else (1, 1, value, b"x")
+        con.execute("INSERT INTO messages VALUES (?, ?, ?, ?)", row)
+        con.commit()
+        (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
+        con.close()
+        with pytest.raises(PageFormatError, match=what):
+            by_pages(db, root, 1)
+    db = tmp_path / "noalias.db3"
+    con = sqlite3.connect(db)
+    con.execute("CREATE TABLE messages(id INT PRIMARY KEY, topic_id INTEGER, timestamp INTEGER, data BLOB)")
+    con.execute("INSERT INTO messages VALUES (1, 1, 5, x'00')")
+    con.commit()
+    (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
+    con.close()
+    with pytest.raises(PageFormatError, match="row id"):
+        by_pages(db, root, 1)
