@@ -74,6 +74,7 @@ model does so when it is fitted and stores the value).
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
@@ -123,7 +124,7 @@ _NO_ECHO: Final[dict[FeatureName, float]] = {
     "kurtosis": 0.0,
     "ewidth": 0.0,
 }
-_CHUNK_PINGS: Final = 2048
+_CHUNK_PINGS: Final = 4096
 _BLANKING_MAD_FACTOR: Final = 3.0
 _MAD_TO_SIGMA: Final = 1.4826
 
@@ -396,8 +397,7 @@ def profile_features(pings: PingBatch | ProfileBatch, spec: FeatureSpec) -> Floa
         raise ValueError("profile_features needs a spec whose blanking is fixed (FeatureSpec.resolve)")
     n = len(pings)
     out = np.empty((n, len(spec.names)), np.float64)
-    for lo in range(0, n, _CHUNK_PINGS):
-        hi = min(n, lo + _CHUNK_PINGS)
+    for lo, hi in _chunks(n):
         out[lo:hi] = _features(pings, lo, hi, spec)
     return out
 
@@ -416,11 +416,21 @@ def has_echo(pings: PingBatch, spec: FeatureSpec | None = None) -> BoolArray:
         spec = spec.resolve(pings)
     n = len(pings)
     out = np.zeros(n, bool)
-    for lo in range(0, n, _CHUNK_PINGS):
-        hi = min(n, lo + _CHUNK_PINGS)
+    for lo, hi in _chunks(n):
         work = _profile(pings, lo, hi, spec).work
         out[lo:hi] = work.max(axis=1, initial=0.0) > 0 if work.shape[1] else False
     return out
+
+
+def _chunks(n: int) -> list[tuple[int, int]]:
+    """Ping ranges of about ``_CHUNK_PINGS`` (at most 1.5 times that), as equal as they can be.
+
+    Bounds the memory of the per-chunk temporaries without leaving a tiny last chunk whose
+    numpy calls would cost as much as a full one (a batch of 4110 pings is one chunk).
+    """
+    count = max(1, round(n / _CHUNK_PINGS))
+    edges = [n * i // count for i in range(count + 1)]
+    return list(itertools.pairwise(edges))
 
 
 def _geometry(
@@ -586,8 +596,7 @@ def peak_position(pings: PingBatch, spec: FeatureSpec | None = None) -> FloatArr
         spec = spec.resolve(pings)
     n = len(pings)
     out = np.full(n, np.nan)
-    for lo in range(0, n, _CHUNK_PINGS):
-        hi = min(n, lo + _CHUNK_PINGS)
+    for lo, hi in _chunks(n):
         prof = _profile(pings, lo, hi, spec)
         if prof.work.shape[1] == 0:
             continue
@@ -675,13 +684,11 @@ def _take_rows(work: npt.NDArray[Any], idx: IntArray) -> npt.NDArray[Any]:
     size = work.itemsize
     row, col = work.strides
     if n == 0 or col != size or row % size or row < 0:
-        out: npt.NDArray[Any] = work[np.arange(n)[:, None], idx]
-        return out
+        return np.take_along_axis(work, idx, axis=1)
     flat = np.lib.stride_tricks.as_strided(
         work, shape=((n - 1) * (row // size) + m,), strides=(size,), writeable=False
     )
-    out = flat[idx + (np.arange(n) * (row // size))[:, None]]
-    return out
+    return np.take(flat, idx + (np.arange(n) * (row // size))[:, None])
 
 
 def _width(x: FloatArray, inside: BoolArray, thr: FloatArray, h: int) -> FloatArray:
