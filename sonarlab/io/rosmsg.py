@@ -157,6 +157,13 @@ class _Walker:
                 and int(pos[-1]) == int(pos[0]) + (n - 1) * step
                 and bool((np.diff(pos) == step).all())
             ):
+                if self.buf.flags.c_contiguous:
+                    # A 1-D view of the field itself: numpy copies it element by element, several
+                    # times faster than an (n, size) block of bytes row by row.
+                    field = np.ndarray(
+                        shape=(n,), dtype=dt, buffer=self.buf, offset=int(pos[0]), strides=(step,)
+                    )
+                    return field.copy()
                 view = np.lib.stride_tricks.as_strided(
                     self.buf[int(pos[0]) :], shape=(n, size), strides=(step, 1), writeable=False
                 )
