@@ -1256,8 +1256,8 @@ def test_the_page_reader_reads_what_sqlite_reads(
     blocks = []
     real = sqlitefile.SqliteFile.messages
 
-    def spy(self: Any, *args: Any) -> Any:
-        for block in real(self, *args):
+    def spy(self: Any, *args: Any, **kwargs: Any) -> Any:
+        for block in real(self, *args, **kwargs):
             blocks.append(block.ids.size)
             yield block
 

@@ -65,9 +65,11 @@ def by_sqlite(path: Path, topic: int) -> list[Row]:
         con.close()
 
 
-def by_pages(path: Path, root: int, topic: int, batch: int = 64) -> list[Row]:
+def by_pages(path: Path, root: int, topic: int, batch: int = 64, *, fixed_stride: bool = False) -> list[Row]:
     out: list[Row] = []
-    for b in SqliteFile(path).messages(root, topic, batch):
+    for b in SqliteFile(path).messages(root, topic, batch, fixed_stride=fixed_stride):
+        if fixed_stride and b.ids.size > 1 and (b.ends - b.starts).min() == (b.ends - b.starts).max():
+            assert (np.diff(b.starts) == b.ends[0] - b.starts[0]).all(), "one length, one stride"
         assert b.starts.dtype == b.ends.dtype == b.t_log.dtype == b.ids.dtype == np.int64
         assert (b.starts <= b.ends).all() and (b.ends <= b.buf.size).all()
         out += [
@@ -117,6 +119,7 @@ def test_a_bag_sized_table_reads_as_sqlite_does(tmp_path: Path) -> None:
     root = make_db(db, rows)
     for topic in (1, 2, 3, 4):
         assert by_pages(db, root, topic, batch=500) == by_sqlite(db, topic)
+        assert by_pages(db, root, topic, batch=500, fixed_stride=True) == by_sqlite(db, topic)
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -158,7 +161,8 @@ def test_any_layout_reads_as_sqlite_does(
     delete = [i for k, i in enumerate(con_ids) if delete_every and k % delete_every == 0]
     root = make_db(db, rows, page_size=page_size, auto_vacuum=auto_vacuum, delete=delete, vacuum=vacuum)
     for topic in (0, 1, 2, 300, -5):
-        assert by_pages(db, root, topic, batch=rng.choice([1, 7, 100])) == by_sqlite(db, topic)
+        got = by_pages(db, root, topic, batch=rng.choice([1, 7, 100]), fixed_stride=rng.random() < 0.5)
+        assert got == by_sqlite(db, topic)
 
 
 def test_blocks_hold_about_one_batch(tmp_path: Path) -> None:

@@ -138,7 +138,7 @@ METADATA_TYPE: Final = "std_msgs/msg/String"
 CUSTOM_DATA_PREFIX: Final = "sonarlab."
 """Prefix of sonarlab's keys in a ROS2 bag's ``custom_data``."""
 METADATA_FORMAT: Final = 1
-DEFAULT_BATCH_MESSAGES: Final = 2000
+DEFAULT_BATCH_MESSAGES: Final = 4096
 ROSBAG2_VERSION: Final = 8
 """metadata.yaml version written: the older of the two rosbags writes (ROS 2 Iron and newer)."""
 
@@ -1387,27 +1387,6 @@ class _RowBlock:
     ids: npt.NDArray[np.int64]
 
 
-def _compact(block: _RowBlock) -> _RowBlock:
-    """The block with its messages copied to a fixed stride, if they are of about one length.
-
-    Rows read from pages lie between cell headers; at a fixed stride the decoder reads every
-    field through strided views. One fancy index over a sliding window copies each message
-    with one ``memcpy``.
-    """
-    lengths = block.ends - block.starts
-    if lengths.size < 2:
-        return block
-    width = int(lengths.max())
-    if width == 0 or width * lengths.size > 2 * int(lengths.sum()) + (1 << 16):
-        return block
-    buf = block.buf
-    if int(block.starts.max()) + width > buf.size:
-        buf = np.concatenate([buf, np.zeros(width, np.uint8)])
-    rows = np.lib.stride_tricks.sliding_window_view(buf, width)[block.starts]
-    starts = np.arange(lengths.size, dtype=np.int64) * width
-    return _RowBlock(rows.reshape(-1), starts, starts + lengths, block.t_log, block.ids)
-
-
 def _sqlite_batch(
     blocks: list[_RowBlock], db: Path
 ) -> tuple[Packed, npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]:
@@ -1969,10 +1948,10 @@ class Rosbag2Log(_BagLog):
         if fast is not None:
             file, root = fast
             try:
-                for b in file.messages(root, tid, self.batch_messages):
+                for b in file.messages(root, tid, self.batch_messages, fixed_stride=True):
                     if b.ids.size:
                         next_id = int(b.ids[-1]) + 1
-                        yield _compact(_RowBlock(b.buf, b.starts, b.ends, b.t_log, b.ids))
+                        yield _RowBlock(b.buf, b.starts, b.ends, b.t_log, b.ids)
             except (PageFormatError, OSError):
                 pass
             else:

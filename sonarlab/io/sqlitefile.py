@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -114,6 +115,27 @@ def _integers(
             wide[:, 8 - s :] = raw
             out[sel] = wide.view(">i8")[:, 0] << (64 - 8 * s) >> (64 - 8 * s)
     return out
+
+
+def _fixed_stride(block: MessageBlock) -> MessageBlock:
+    """The block with its messages copied to a fixed stride, if they are of about one length.
+
+    Rows read from pages lie between cell headers; at a fixed stride a decoder reads every
+    field through strided views. One fancy index over a sliding window copies each message
+    with one ``memcpy``.
+    """
+    lengths = block.ends - block.starts
+    if lengths.size < 2:
+        return block
+    width = int(lengths.max())
+    if width == 0 or width * lengths.size > 2 * int(lengths.sum()) + (1 << 16):
+        return block
+    buf = block.buf
+    if int(block.starts.max()) + width > buf.size:
+        buf = np.concatenate([buf, np.zeros(width, np.uint8)])
+    rows = np.lib.stride_tricks.sliding_window_view(buf, width)[block.starts]
+    starts = np.arange(lengths.size, dtype=np.int64) * width
+    return MessageBlock(rows.reshape(-1), starts, starts + lengths, block.t_log, block.ids)
 
 
 class SqliteFile:
@@ -249,36 +271,55 @@ class SqliteFile:
 
     # -- rows -------------------------------------------------------------------------------
 
-    def messages(self, root: int, topic_id: int, batch_rows: int) -> Iterator[MessageBlock]:
+    def messages(
+        self, root: int, topic_id: int, batch_rows: int, *, fixed_stride: bool = False
+    ) -> Iterator[MessageBlock]:
         """The rows of ``topic_id`` in the ``messages`` table at page ``root``, in id order.
 
         Blocks of leaf pages are read so that each block holds about ``batch_rows`` rows of the
-        topic (at most 8 MiB of pages at a time).
+        topic (at most 8 MiB of pages at a time). With ``fixed_stride``, the messages of a block
+        are copied to a fixed stride when they are of about one length (see :func:`fixed_stride`).
         """
         leaves = self.leaves(root)
         last_id = None
         rows_seen, pages_seen = 0, 0
         max_pages = max(_BLOCK_BYTES // self.page_size, 1)
-        with self.path.open("rb") as f:
+        i = 0
+
+        def plan() -> npt.NDArray[np.int64]:
+            nonlocal i
+            if pages_seen:
+                # a few pages more than the estimate, so one block is one batch (no joining)
+                per_page = max(rows_seen / pages_seen, 0.05)
+                take = int(min(np.ceil(batch_rows / per_page) + 2, max_pages))
+            else:
+                take = 8  # a first look at how many rows of the topic a page holds
+            block = leaves[i : i + take]
+            i += block.size
+            return block
+
+        def work(fd: int, pages: npt.NDArray[np.int64]) -> MessageBlock:
+            buf, base = self._read_pages(fd, pages)
+            out = self._rows(fd, buf, base, topic_id)
+            return _fixed_stride(out) if fixed_stride else out
+
+        # The next block is read and parsed in a thread while the caller decodes this one: pread
+        # and the large copies let the GIL go.
+        with self.path.open("rb") as f, ThreadPoolExecutor(1, thread_name_prefix="sonarlab-db3") as pool:
             fd = f.fileno()
-            i = 0
-            while i < leaves.size:
-                if pages_seen:
-                    # a few pages more than the estimate, so one block is one batch (no joining)
-                    per_page = max(rows_seen / pages_seen, 0.05)
-                    take = int(min(np.ceil(batch_rows / per_page) + 2, max_pages))
-                else:
-                    take = 8  # a first look at how many rows of the topic a page holds
-                block = leaves[i : i + take]
-                i += block.size
-                buf, base = self._read_pages(fd, block)
-                out = self._rows(fd, buf, base, topic_id)
+            block = plan()
+            pending = pool.submit(work, fd, block)
+            while block.size:
+                out = pending.result()
                 if out.ids.size:
                     if last_id is not None and out.ids[0] <= last_id:
                         raise PageFormatError("row ids out of order between leaf pages")
                     last_id = int(out.ids[-1])
                 rows_seen += out.ids.size
                 pages_seen += block.size
+                block = plan()
+                if block.size:
+                    pending = pool.submit(work, fd, block)
                 yield out
 
     def _rows(
@@ -301,16 +342,7 @@ class SqliteFile:
             local[spill] = np.where(k <= self._max_local, k, m)
         if (start + local + 4 * spill > end_page).any():
             raise PageFormatError("a cell running past its page")
-        hsize, n3 = _varints(buf, start)
-        at = start + n3
-        types = []
-        for _ in _COLUMNS:
-            t, n = _varints(buf, at)
-            types.append(t)
-            at = at + n
-        t_id, t_topic, t_stamp, t_data = types
-        if ((at - start) != hsize).any() or (hsize > local).any():
-            raise PageFormatError("a record header that does not fit its cell")
+        hsize, t_id, t_topic, t_stamp, t_data = self._record_headers(buf, start, local)
         if (t_id != 0).any():
             raise PageFormatError("an id stored in the record (not the row id)")
         ints = (t_topic >= 1) & (t_topic <= 9) & (t_topic != 7)
@@ -335,6 +367,40 @@ class SqliteFile:
         if spilled.size == 0:
             return MessageBlock(buf, data_at, data_at + data_len, stamps, ids)
         return self._with_overflow(fd, buf, keep, spilled, start, local, data_at, data_len, stamps, ids)
+
+    @staticmethod
+    def _record_headers(
+        buf: npt.NDArray[np.uint8], start: npt.NDArray[np.int64], local: npt.NDArray[np.int64]
+    ) -> tuple[npt.NDArray[np.int64], ...]:
+        """Header size and the serial type of each column of the records at ``start``.
+
+        Messages of one length have byte-identical record headers (the usual case): then one
+        comparison replaces reading five varints per record.
+        """
+        n = start.size
+        first = int(buf[start[0]]) if n else 0
+        if 0 < first < 0x80 and (first <= local).all() and int(start.max()) + first <= buf.size:
+            heads = buf[start[:, None] + np.arange(first)]
+            if (heads == heads[0]).all():
+                one = heads[0]
+                t0, k0 = _varints(one, np.array([1], np.int64))
+                offset, values = 1 + int(k0[0]), [int(t0[0])]
+                for _ in _COLUMNS[1:]:
+                    t1, k1 = _varints(one, np.array([offset], np.int64))
+                    values.append(int(t1[0]))
+                    offset += int(k1[0])
+                if offset == first:
+                    return (np.full(n, first, np.int64), *(np.full(n, v, np.int64) for v in values))
+        hsize, n3 = _varints(buf, start)
+        at = start + n3
+        types: list[npt.NDArray[np.int64]] = []
+        for _ in _COLUMNS:
+            t, k = _varints(buf, at)
+            types.append(t)
+            at = at + k
+        if ((at - start) != hsize).any() or (hsize > local).any():
+            raise PageFormatError("a record header that does not fit its cell")
+        return (hsize, *types)
 
     def _with_overflow(
         self,
