@@ -100,6 +100,8 @@ _STEP_PINGS = 64
 _PRIORITY: Final[dict[BoundaryReason, int]] = {"gap": 4, "reversal": 3, "wrap": 2, "settings": 1}
 _SWEEP_REASONS: Final[frozenset[BoundaryReason]] = frozenset({"reversal", "wrap"})
 
+_NO_SPAN: Final = (math.inf, -math.inf)
+"""A ``span`` for :meth:`_Segment.take` that leaves the segment's angle span as it is."""
 _MAX: Final = np.maximum.reduce
 _MIN: Final = np.minimum.reduce
 """The ufunc reductions, called directly: the detectors call them on short arrays, often."""
@@ -479,10 +481,13 @@ class _Segment:
         ks: npt.NDArray[np.int64],
         add: Callable[[int, BoundaryReason], None],
         turn: int | None = None,
+        span: tuple[float, float] | None = None,
     ) -> None:
         """Take in the pings ``lo, lo + 1, ...`` with unwrapped angles ``us`` and turns ``ks``.
 
         ``turn``: the caller knows that every ping has this turn count (spares two reductions).
+        ``span``: ``(low, high)`` widen the segment's angle span as the pings' own extremes would
+        (the caller knows it; spares two more).
         """
         if us.shape[0] == 0:
             return
@@ -490,9 +495,8 @@ class _Segment:
         top, bottom = (turn, turn) if turn is not None else (int(_MAX(ks)), int(_MIN(ks)))
         if top > self.kmax:
             if self.direction >= 0:
-                if (
-                    top == self.kmax + 1
-                ):  # one new turn: the running max grows once, where it is first reached
+                # One new turn: the running max grows once, where it is first reached.
+                if top == self.kmax + 1:
                     self.up.append(lo + int((ks > self.kmax).argmax()))
                 else:
                     grows = np.diff(np.maximum.accumulate(ks), prepend=self.kmax) > 0
@@ -507,8 +511,9 @@ class _Segment:
                     self.down.extend((np.flatnonzero(falls & (ks < self.kmin)) + lo).tolist())
             self.kmin = bottom
         if not self.rotating:
-            self.umax = max(self.umax, float(_MAX(us)))
-            self.umin = min(self.umin, float(_MIN(us)))
+            low, high = (float(_MIN(us)), float(_MAX(us))) if span is None else span
+            self.umax = max(self.umax, high)
+            self.umin = min(self.umin, low)
             self.rotating = self.umax - self.umin >= _TWO_PI
         if self.rotating:
             # Spanning a full turn needs a span > jitter (< pi), which fixes the direction.
@@ -534,6 +539,14 @@ class _Motion:
     nothing in ``_cur`` (its span already covers them, its turn count already reaches theirs),
     so they go only into ``_next``, the segment that would start at the extreme. Hence no
     detector ever needs a ping older than the last one it has processed.
+
+    Angle spans (for the full-turn test) follow without a reduction once the direction is known.
+    Moving one way from the extreme ``X`` that established it, every ping before the reversal
+    lies within the jitter ``J`` of the running extreme, so beyond ``X - J`` (in the direction's
+    sense), while the segment's start lies more than ``J`` behind ``X``: a run of pings up to a
+    new extreme widens the span by that extreme alone. The next segment starts at the extreme;
+    its tail lies within ``J`` of it and the confirming ping beyond ``J``, so its span is from the
+    extreme to that ping.
     """
 
     __slots__ = (
@@ -645,8 +658,10 @@ class _Motion:
                 e = stop - 1 - int(v[stop - 1 - i :: -1].argmax()) if stop > i else i - 1
                 if stop > i and v[e - i] >= ext:
                     # The pings up to it are the open segment's; a prospective next segment
-                    # starts there.
-                    self._cur.take(i, seg[: e + 1 - i], k[i - b : e + 1 - b], add, turn(i, e + 1))
+                    # starts there. Their angles reach the extreme and never come back beyond
+                    # the segment's start (see the class docstring): the extreme is their span.
+                    x = float(seg[e - i])
+                    self._cur.take(i, seg[: e + 1 - i], k[i - b : e + 1 - b], add, turn(i, e + 1), (x, x))
                     self._ext_at = e
                     self._next = self._segment_at(e, -direction)
                     tail = e + 1
@@ -654,14 +669,19 @@ class _Motion:
                     tail = i
                 if not found:
                     self._ext = float(top[-1]) * direction
-                    self._next.take(tail, u[tail - b : j - b], k[tail - b : j - b], add, turn(tail, j))
+                    # The tail lies within the jitter of the extreme, where the next segment
+                    # starts: its span waits for the ping that confirms the reversal.
+                    self._next.take(
+                        tail, u[tail - b : j - b], k[tail - b : j - b], add, turn(tail, j), _NO_SPAN
+                    )
                     i = j
                     width *= 2
                     continue
                 c = stop
                 r = self._ext_at
+                x = float(seg[c - i])  # beyond every tail ping, on the far side from the extreme
                 self._next.take(
-                    tail, u[tail - b : c + 1 - b], k[tail - b : c + 1 - b], add, turn(tail, c + 1)
+                    tail, u[tail - b : c + 1 - b], k[tail - b : c + 1 - b], add, turn(tail, c + 1), (x, x)
                 )
                 add(r + 1, "reversal")
                 self._dir = -direction
