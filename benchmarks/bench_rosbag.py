@@ -10,7 +10,10 @@ run, best of ``--repeat``:
   raw bytes only);
 - sonarlab: ``open_log(path).pings()``, every ping decoded into ``PingBatch`` columns;
 
-and prints pings/s and the ratio sonarlab / rosbags (the target is >= 1.0). Last, it reads a bag
+and prints pings/s and the ratio sonarlab / rosbags (the target is >= 1.0), both with the opening
+of the bag counted (``Reader(path)`` / ``open_log(path)``, as a user runs them) and, in the last
+column, with it left out (rosbags' opening counts the messages of every topic with one SQL
+query, which takes about a third of its time on sqlite3 storage). Last, it reads a bag
 of ``--pings`` and one of a quarter of that in fresh processes and prints their peak RSS
 (``ru_maxrss``): streaming keeps it about the same.
 
@@ -141,6 +144,21 @@ def rosbags_count(path: Path, ros1: bool) -> int:
     return n
 
 
+def rosbags_open(path: Path, ros1: bool) -> int:
+    from rosbags.rosbag1 import Reader as Reader1
+    from rosbags.rosbag2 import Reader as Reader2
+
+    reader: Any = Reader1(path) if ros1 else Reader2(path)
+    with reader:
+        return len(reader.connections)
+
+
+def sonarlab_open(path: Path) -> int:
+    import sonarlab as sl
+
+    return len(sl.open_log(path).path.name)
+
+
 def sonarlab_count(path: Path) -> int:
     import sonarlab as sl
 
@@ -182,7 +200,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         print(f"{args.pings} pings x {args.samples} samples, {args.message}; best of {args.repeat}")
-        print(f"{'container':<14} {'MB':>7} {'rosbags pings/s':>16} {'sonarlab pings/s':>17} {'ratio':>6}")
+        print(
+            f"{'container':<14} {'MB':>7} {'rosbags pings/s':>16} {'sonarlab pings/s':>17} {'ratio':>6} "
+            f"{'without opening':>16}"
+        )
         paths: dict[str, Path] = {}
         for name in args.containers:
             path = folder / (f"{name}.bag" if name == "ros1" else name)
@@ -196,10 +217,13 @@ def main() -> None:
             size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
             n_ref, t_ref = best(lambda p=path, r=name == "ros1": rosbags_count(p, r), args.repeat)
             n_sl, t_sl = best(lambda p=path: sonarlab_count(p), args.repeat)
+            _, o_ref = best(lambda p=path, r=name == "ros1": rosbags_open(p, r), args.repeat)
+            _, o_sl = best(lambda p=path: sonarlab_open(p), args.repeat)
             assert n_ref == n_sl == args.pings, (n_ref, n_sl)
             print(
                 f"{name:<14} {size / 1e6:7.1f} {n_ref / t_ref:16,.0f} {n_sl / t_sl:17,.0f} "
-                f"{(n_sl / t_sl) / (n_ref / t_ref):6.2f}   (written in {write_s:.1f} s)"
+                f"{t_ref / t_sl:6.2f} {(t_ref - o_ref) / max(t_sl - o_sl, 1e-9):16.2f}"
+                f"   (written in {write_s:.1f} s)"
             )
         print("\npeak RSS of a sonarlab read in a fresh process")
         print(f"{'container':<14} {'pings':>8} {'s':>7} {'peak RSS MB':>12}")

@@ -34,6 +34,7 @@ def make_db(
     page_size: int = 4096,
     auto_vacuum: int = 0,
     delete: list[int] | None = None,
+    refill: Sequence[tuple[int | None, int, int, bytes]] = (),
     vacuum: bool = False,
     index: bool = True,
 ) -> int:
@@ -48,6 +49,9 @@ def make_db(
     if delete:
         con.executemany("DELETE FROM messages WHERE id = ?", [(i,) for i in delete])
     con.commit()
+    if refill:  # new rows in the freed pages: overflow chains that are not runs of pages
+        con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", refill)
+        con.commit()
     if vacuum:
         con.execute("VACUUM")
     (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
@@ -159,10 +163,39 @@ def test_any_layout_reads_as_sqlite_does(
     db = tmp_path_factory.mktemp("db") / "x.db3"
     con_ids = [int(r[0]) for r in rows] if big_ids else list(range(1, len(rows) + 1))  # type: ignore[arg-type]
     delete = [i for k, i in enumerate(con_ids) if delete_every and k % delete_every == 0]
-    root = make_db(db, rows, page_size=page_size, auto_vacuum=auto_vacuum, delete=delete, vacuum=vacuum)
+    refill = [] if big_ids or vacuum else [(None, r[1], r[2], r[3][::-1] + b"+") for r in rows[::2]]
+    root = make_db(
+        db, rows, page_size=page_size, auto_vacuum=auto_vacuum, delete=delete, refill=refill, vacuum=vacuum
+    )
     for topic in (0, 1, 2, 300, -5):
         got = by_pages(db, root, topic, batch=rng.choice([1, 7, 100]), fixed_stride=rng.random() < 0.5)
         assert got == by_sqlite(db, topic)
+
+
+def test_overflow_chains_that_are_not_runs_are_followed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    rng = random.Random(5)
+    rows = [(None, 1, i, rng.randbytes(rng.choice([3000, 5000]))) for i in range(200)]
+    refill = [(None, 1, 1000 + i, rng.randbytes(rng.choice([2500, 7000]))) for i in range(150)]
+    db = tmp_path / "f.db3"
+    root = make_db(db, rows, page_size=1024, delete=list(range(1, 201, 2)), refill=refill)
+    followed = []
+    real = SqliteFile._follow
+
+    def spy(self: SqliteFile, fd: int, page: int, need: int) -> bytes:
+        followed.append(page)
+        return real(self, fd, page, need)
+
+    monkeypatch.setattr(SqliteFile, "_follow", spy)
+    assert by_pages(db, root, 1, batch=50) == by_sqlite(db, 1)
+    assert followed, "some chains reuse freed pages out of order"
+    equal = tmp_path / "e.db3"
+    root = make_db(equal, [(None, 1, i, rng.randbytes(9000)) for i in range(300)], page_size=4096)
+    followed.clear()
+    for fixed in (False, True):
+        assert by_pages(equal, root, 1, batch=64, fixed_stride=fixed) == by_sqlite(equal, 1)
+    assert not followed, "a file written once has its chains as runs"
 
 
 def test_blocks_hold_about_one_batch(tmp_path: Path) -> None:

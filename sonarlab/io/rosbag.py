@@ -171,6 +171,7 @@ _CHUNK_OP_FIELD: Final = b"\x04\x00\x00\x00op=\x05"
 _RESYNC_BLOCK: Final = 1 << 20
 # Rows fetched from SQLite at a time: small enough for the fetched blobs to stay in the CPU cache.
 _FETCH_ROWS: Final = 512
+_BATCH_BYTES: Final = 32 << 20
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _TIME = struct.Struct("<II")
@@ -1915,13 +1916,15 @@ class Rosbag2Log(_BagLog):
             reported = len(self._problems)
             try:
                 pending: list[_RowBlock] = []
-                n_pending = 0
+                n_pending = size = 0
                 for block in self._blocks(con, db, tid):
                     pending.append(block)
                     n_pending += len(block.ids)
-                    if n_pending >= self.batch_messages:
+                    size += block.buf.size
+                    # large messages (multibeam images) make a batch by their bytes
+                    if n_pending >= self.batch_messages or size >= _BATCH_BYTES:
                         yield _sqlite_batch(pending, db)
-                        pending, n_pending = [], 0
+                        pending, n_pending, size = [], 0, 0
                 if pending:
                     yield _sqlite_batch(pending, db)
             finally:

@@ -28,7 +28,7 @@ from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -39,6 +39,7 @@ _MAGIC: Final = b"SQLite format 3\x00"
 _LEAF: Final = 0x0D
 _INTERIOR: Final = 0x05
 _BLOCK_BYTES: Final = 8 << 20
+_BLOCK_DATA: Final = 32 << 20
 _MAX_DEPTH: Final = 64
 _COLUMNS: Final = ("id", "topic_id", "timestamp", "data")
 
@@ -130,11 +131,13 @@ def _fixed_stride(block: MessageBlock) -> MessageBlock:
     width = int(lengths.max())
     if width == 0 or width * lengths.size > 2 * int(lengths.sum()) + (1 << 16):
         return block
+    starts = np.arange(lengths.size, dtype=np.int64) * width
+    if (block.starts == starts).all():
+        return block  # already so (rows gathered from overflow pages)
     buf = block.buf
     if int(block.starts.max()) + width > buf.size:
         buf = np.concatenate([buf, np.zeros(width, np.uint8)])
     rows = np.lib.stride_tricks.sliding_window_view(buf, width)[block.starts]
-    starts = np.arange(lengths.size, dtype=np.int64) * width
     return MessageBlock(rows.reshape(-1), starts, starts + lengths, block.t_log, block.ids)
 
 
@@ -277,21 +280,24 @@ class SqliteFile:
         """The rows of ``topic_id`` in the ``messages`` table at page ``root``, in id order.
 
         Blocks of leaf pages are read so that each block holds about ``batch_rows`` rows of the
-        topic (at most 8 MiB of pages at a time). With ``fixed_stride``, the messages of a block
-        are copied to a fixed stride when they are of about one length (see :func:`fixed_stride`).
+        topic, at most 8 MiB of leaf pages and about 32 MiB of message data at a time. With
+        ``fixed_stride``, the messages of a block are copied to a fixed stride when they are of
+        about one length (see :func:`_fixed_stride`).
         """
         leaves = self.leaves(root)
         last_id = None
-        rows_seen, pages_seen = 0, 0
+        rows_seen, pages_seen, bytes_seen = 0, 0, 0
         max_pages = max(_BLOCK_BYTES // self.page_size, 1)
         i = 0
 
         def plan() -> npt.NDArray[np.int64]:
             nonlocal i
             if pages_seen:
-                # a few pages more than the estimate, so one block is one batch (no joining)
+                # a few pages more than the estimate, so one block is one batch (no joining);
+                # rows that spill to overflow pages bound it by their bytes instead
                 per_page = max(rows_seen / pages_seen, 0.05)
-                take = int(min(np.ceil(batch_rows / per_page) + 2, max_pages))
+                by_bytes = _BLOCK_DATA / max(bytes_seen / pages_seen, 1.0)
+                take = int(max(min(np.ceil(batch_rows / per_page) + 2, max_pages, by_bytes), 1))
             else:
                 take = 8  # a first look at how many rows of the topic a page holds
             block = leaves[i : i + take]
@@ -317,6 +323,7 @@ class SqliteFile:
                     last_id = int(out.ids[-1])
                 rows_seen += out.ids.size
                 pages_seen += block.size
+                bytes_seen += int((out.ends - out.starts).sum())
                 block = plan()
                 if block.size:
                     pending = pool.submit(work, fd, block)
@@ -416,33 +423,91 @@ class SqliteFile:
         ids: npt.NDArray[np.int64],
     ) -> MessageBlock:
         """Rows of which some spill to overflow pages: those are gathered after the block."""
-        extra: list[bytes] = []
-        at = buf.size
+        cells = keep[spilled]
+        local_end = start[cells] + local[cells]
+        head_at = data_at[spilled]
+        if (head_at > local_end).any():
+            raise PageFormatError("a record header spilling to an overflow page")
+        head_len = local_end - head_at
+        need = data_len[spilled] - head_len
+        first = _u32(buf, local_end)
+        out, o_start = self._overflow_data(fd, buf, head_at, head_len, first, need)
+        if spilled.size == keep.size:
+            return MessageBlock(out, o_start, o_start + data_len, stamps, ids)
         starts, ends = data_at.copy(), data_at + data_len
-        for j in spilled.tolist():
-            c = int(keep[j])
-            local_end = int(start[c] + local[c])
-            if data_at[j] > local_end:
-                raise PageFormatError("a record header spilling to an overflow page")
-            head = buf[int(data_at[j]) : local_end].tobytes()
-            need = int(data_len[j]) - len(head)
-            page = int.from_bytes(buf[local_end : local_end + 4].tobytes(), "big")
-            parts = [head]
-            hops = 0
-            while need > 0:
-                if not 2 <= page <= self.n_pages or hops > self.n_pages:
-                    raise PageFormatError("an overflow chain leaving the file")
-                raw = os.pread(fd, self.page_size, (page - 1) * self.page_size)
-                if len(raw) != self.page_size:
-                    raise PageFormatError("the file is shorter than it was")
-                part = raw[4 : 4 + min(need, self.usable - 4)]
-                parts.append(part)
-                need -= len(part)
-                page = int.from_bytes(raw[:4], "big")
-                hops += 1
-            whole = b"".join(parts)
-            extra.append(whole)
-            starts[j], ends[j] = at, at + len(whole)
-            at += len(whole)
-        joined = np.concatenate([buf, np.frombuffer(b"".join(extra), dtype=np.uint8)])
-        return MessageBlock(joined, starts, ends, stamps, ids)
+        starts[spilled] = buf.size + o_start
+        ends[spilled] = starts[spilled] + data_len[spilled]
+        return MessageBlock(np.concatenate([buf, out]), starts, ends, stamps, ids)
+
+    def _overflow_data(
+        self,
+        fd: int,
+        buf: npt.NDArray[np.uint8],
+        head_at: npt.NDArray[np.int64],
+        head_len: npt.NDArray[np.int64],
+        first: npt.NDArray[np.int64],
+        need: npt.NDArray[np.int64],
+    ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]:
+        """The whole data of spilling rows, one after another, and where each starts.
+
+        A row's data is its part in the cell (``head_len`` bytes at ``head_at``), then ``need``
+        bytes from its chain of overflow pages (a 4-byte next-page number, then content). SQLite
+        allocates a chain's pages one after another in a file written once, so every chain is
+        first read as that run of pages and checked through its next-page numbers; a chain that
+        is not a run is followed page by page.
+        """
+        per = self.usable - 4
+        n_pages = -(-need // per)
+        if (need <= 0).any() or (first < 2).any() or (first > self.n_pages).any():
+            raise PageFormatError("an overflow chain leaving the file")
+        # a chain whose run would pass the end of the file cannot be one: it is followed
+        guess = np.where(first + n_pages - 1 <= self.n_pages, n_pages, 0)
+        chain = np.repeat(np.arange(need.size), guess)
+        k = np.arange(chain.size) - np.repeat(np.cumsum(guess) - guess, guess)
+        pages = first[chain] + k
+        pbuf, pbase = self._read_pages(fd, pages)
+        nxt = _u32(pbuf, pbase)
+        last = k == n_pages[chain] - 1
+        runs = np.where(last, nxt == 0, nxt == pages + 1)
+        broken = guess == 0
+        np.logical_or.at(broken, chain, ~runs)
+        window = np.lib.stride_tricks.sliding_window_view
+        content = window(pbuf, per)[pbase + 4] if pages.size else np.empty((0, per), np.uint8)
+        lengths = head_len + need
+        o_start = np.cumsum(lengths) - lengths
+        one = (lengths == lengths[0]).all() and (head_len == head_len[0]).all()
+        if one and not broken.any():  # one length, every chain a run: two block copies
+            h, width = int(head_len[0]), int(lengths[0])
+            rows = np.empty((need.size, width), np.uint8)
+            if h:
+                rows[:, :h] = window(buf, h)[head_at]
+            rows[:, h:] = content.reshape(need.size, -1)[:, : width - h]
+            return rows.reshape(-1), o_start
+        pieces: list[Any] = []
+        row_first = np.cumsum(guess) - guess
+        for j in range(need.size):
+            a, h = int(head_at[j]), int(head_len[j])
+            pieces.append(buf[a : a + h])
+            if broken[j]:
+                pieces.append(self._follow(fd, int(first[j]), int(need[j])))
+            else:
+                r = int(row_first[j])
+                pieces.append(content[r : r + int(n_pages[j])].reshape(-1)[: int(need[j])])
+        return np.frombuffer(b"".join(pieces), dtype=np.uint8), o_start
+
+    def _follow(self, fd: int, page: int, need: int) -> bytes:
+        """``need`` bytes of the overflow chain from ``page``, followed page by page."""
+        parts = []
+        hops = 0
+        while need > 0:
+            if not 2 <= page <= self.n_pages or hops > self.n_pages:
+                raise PageFormatError("an overflow chain leaving the file")
+            raw = os.pread(fd, self.page_size, (page - 1) * self.page_size)
+            if len(raw) != self.page_size:
+                raise PageFormatError("the file is shorter than it was")
+            part = raw[4 : 4 + min(need, self.usable - 4)]
+            parts.append(part)
+            need -= len(part)
+            page = int.from_bytes(raw[:4], "big")
+            hops += 1
+        return b"".join(parts)
