@@ -171,7 +171,7 @@ _CHUNK_OP_FIELD: Final = b"\x04\x00\x00\x00op=\x05"
 _RESYNC_BLOCK: Final = 1 << 20
 # Rows fetched from SQLite at a time: small enough for the fetched blobs to stay in the CPU cache.
 _FETCH_ROWS: Final = 512
-_BATCH_BYTES: Final = 32 << 20
+_BATCH_BYTES: Final = 6 << 20
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
 _TIME = struct.Struct("<II")

@@ -39,7 +39,7 @@ _MAGIC: Final = b"SQLite format 3\x00"
 _LEAF: Final = 0x0D
 _INTERIOR: Final = 0x05
 _BLOCK_BYTES: Final = 8 << 20
-_BLOCK_DATA: Final = 32 << 20
+_BLOCK_DATA: Final = 6 << 20
 _MAX_DEPTH: Final = 64
 _COLUMNS: Final = ("id", "topic_id", "timestamp", "data")
 
@@ -280,7 +280,7 @@ class SqliteFile:
         """The rows of ``topic_id`` in the ``messages`` table at page ``root``, in id order.
 
         Blocks of leaf pages are read so that each block holds about ``batch_rows`` rows of the
-        topic, at most 8 MiB of leaf pages and about 32 MiB of message data at a time. With
+        topic, at most 8 MiB of leaf pages and about 6 MiB of message data at a time. With
         ``fixed_stride``, the messages of a block are copied to a fixed stride when they are of
         about one length (see :func:`_fixed_stride`).
         """
