@@ -752,7 +752,8 @@ def report_cmd(
     Each page has the log's sign agreement with its interval, the agreement by pipe angle, the
     figures, its misses as scan images and its provenance (sonarlab version, log and bottom-model
     SHA-256, label-set snapshot, settings). The pages open from the disk, with no server. A log
-    that cannot be read is listed on the index with its error; the others are still reported.
+    that cannot be read is listed on the index with its error; the others are still reported,
+    and the command then exits with status 1.
 
     \b
     Example:
@@ -786,3 +787,10 @@ def report_cmd(
         f"{len(logs)} logs, {len(logs) - failed} reported" + (f", {failed} not readable" if failed else "")
     )
     click.echo(f"wrote {index}")
+    if failed:
+        # the report is whole, but a script running a campaign must see that logs are missing
+        click.echo(
+            f"error: {failed} of {len(logs)} logs could not be read; their errors are listed in {index}",
+            err=True,
+        )
+        ctx.exit(1)

@@ -129,8 +129,10 @@ def test_report_with_two_processes_and_the_command(campaign: Campaign, tmp_path:
         "2",
         "--half-angle",
         "30",
+        ok=False,  # one log is not readable: the report is written, and the exit status says so
     )
     assert "3 logs, 2 reported, 1 not readable" in out
+    assert "error: 1 of 3 logs could not be read; their errors are listed in" in out
     index = (tmp_path / "rep" / "index.html").read_text(encoding="utf-8")
     assert 'href="survey-a.csv.html"' in index
     assert 'href="survey-b.csv.html"' in index
