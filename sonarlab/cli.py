@@ -117,6 +117,17 @@ def main(ctx: click.Context, quiet: bool) -> None:
     ctx.obj = {"quiet": quiet}
 
 
+_table_format_option = click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["table", "csv", "json"]),
+    default="table",
+    show_default=True,
+    help="Output format.",
+)
+"""``--format table|csv|json`` of the commands that print a table."""
+
+
 def _log_options(func: F) -> F:
     """Options shared by every command that opens a log."""
 
@@ -440,14 +451,7 @@ def convert(
     metavar="S",
     help="A pause longer than this (seconds) ends a scan (default: from the ping rate).",
 )
-@click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["table", "csv", "json"]),
-    default="table",
-    show_default=True,
-    help="Output format.",
-)
+@_table_format_option
 @_log_options
 @click.pass_context
 def scans(

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sonarlab.cli import _log_options, _open, main
+from sonarlab.cli import _log_options, _open, _table_format_option, main
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -274,14 +274,7 @@ def export_cmd(output: Path, store_path: Path) -> None:
 @click.argument("log")
 @_store_option(creates=False)
 @_label_set_option(None)
-@click.option(
-    "--format",
-    "fmt",
-    type=click.Choice(["table", "csv", "json"]),
-    default="table",
-    show_default=True,
-    help="Output format.",
-)
+@_table_format_option
 @_log_options
 @click.pass_context
 def list_cmd(
