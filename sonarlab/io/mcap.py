@@ -146,7 +146,12 @@ _HEAD_DTYPE: Final = np.dtype(
 _LOOSE_RUN_BYTES = 4 << 20
 _SALVAGE_PIECE = 1 << 16
 _REPORTED_PER_BATCH = 5
-_PREFETCH_UNITS = 2  # chunks read ahead: memory holds at most this many more
+_PREFETCH_UNITS = 2  # chunks read ahead at least, whatever their size
+_PREFETCH_BYTES = 4 << 20
+"""Stored bytes of the chunks read ahead (beyond the first two): a batch of 4096 messages joins
+several chunks, and a consumer that works on each batch (replay) would otherwise leave the worker
+idle while it does (replay of the benchmark log: 2 chunks ahead 358 ms, about 6 chunks 286 ms)."""
+_PREFETCH_MOST = 16
 _B = TypeVar("_B", PingBatch, ProfileBatch)
 _FIX_CUT = (
     "the recording was cut (the recorder stopped or the copy is incomplete): copy the file again "
@@ -1259,18 +1264,24 @@ class McapLog(Log):
                 yield self._fetch(f, unit)
             return
         pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="sonarlab-mcap")
-        ahead: deque[Future[_Fetched | _Issue]] = deque()
-        todo = iter(units)
+        ahead: deque[tuple[Future[_Fetched | _Issue], int]] = deque()
+        held = 0  # stored bytes of the units in ``ahead``
+        at = 0  # the next unit to submit
         try:
-            for unit in itertools.islice(todo, _PREFETCH_UNITS):
-                ahead.append(pool.submit(self._fetch, f, unit))
-            while ahead:
-                done = ahead.popleft().result()
-                for unit in itertools.islice(todo, 1):
-                    ahead.append(pool.submit(self._fetch, f, unit))
-                yield done
+            while ahead or at < len(units):
+                # Keep at least _PREFETCH_UNITS and up to _PREFETCH_BYTES (or _PREFETCH_MOST) ahead.
+                while at < len(units) and (
+                    len(ahead) < _PREFETCH_UNITS
+                    or (held + units[at].length <= _PREFETCH_BYTES and len(ahead) < _PREFETCH_MOST)
+                ):
+                    ahead.append((pool.submit(self._fetch, f, units[at]), units[at].length))
+                    held += units[at].length
+                    at += 1
+                future, size = ahead.popleft()
+                held -= size
+                yield future.result()
         finally:
-            for future in ahead:
+            for future, _size in ahead:
                 future.cancel()
             pool.shutdown(wait=True)
 
