@@ -10,10 +10,11 @@ run, best of ``--repeat``:
   raw bytes only);
 - sonarlab: ``open_log(path).pings()``, every ping decoded into ``PingBatch`` columns;
 
-and prints pings/s and the ratio sonarlab / rosbags (the target is >= 1.0), both with the opening
-of the bag counted (``Reader(path)`` / ``open_log(path)``, as a user runs them) and, in the last
-column, with it left out (rosbags' opening counts the messages of every topic with one SQL
-query, which takes about a third of its time on sqlite3 storage). Last, it reads a bag
+in alternating rounds (so that a change of load on a shared machine falls on both alike). It
+prints pings/s and the ratio sonarlab / rosbags (the target is >= 1.0), both with the opening of
+the bag counted (``Reader(path)`` / ``open_log(path)``, as a user runs them) and, in the last
+column, with it left out (rosbags' opening counts the messages of every topic with one SQL query,
+which takes about a third of its time on sqlite3 storage). Last, it reads a bag
 of ``--pings`` and one of a quarter of that in fresh processes and prints their peak RSS
 (``ru_maxrss``): streaming keeps it about the same.
 
@@ -168,14 +169,17 @@ def sonarlab_count(path: Path) -> int:
     return n
 
 
-def best(fn: Callable[[], int], repeat: int) -> tuple[int, float]:
-    times = []
-    n = 0
+def best(fns: list[Callable[[], int]], repeat: int) -> list[tuple[int, float]]:
+    """Count and best time of each job, the jobs run in alternating rounds (so that a change of
+    load on a shared machine falls on all of them alike)."""
+    times: list[list[float]] = [[] for _ in fns]
+    counts = [0] * len(fns)
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        n = fn()
-        times.append(time.perf_counter() - t0)
-    return n, min(times)
+        for k, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            counts[k] = fn()
+            times[k].append(time.perf_counter() - t0)
+    return [(n, min(t)) for n, t in zip(counts, times, strict=True)]
 
 
 def child(path: str) -> None:
@@ -215,10 +219,16 @@ def main() -> None:
             write_s = time.perf_counter() - t0
             paths[name] = path
             size = path.stat().st_size if path.is_file() else sum(f.stat().st_size for f in path.iterdir())
-            n_ref, t_ref = best(lambda p=path, r=name == "ros1": rosbags_count(p, r), args.repeat)
-            n_sl, t_sl = best(lambda p=path: sonarlab_count(p), args.repeat)
-            _, o_ref = best(lambda p=path, r=name == "ros1": rosbags_open(p, r), args.repeat)
-            _, o_sl = best(lambda p=path: sonarlab_open(p), args.repeat)
+            ros1 = name == "ros1"
+            (n_ref, t_ref), (n_sl, t_sl), (_, o_ref), (_, o_sl) = best(
+                [
+                    lambda p=path, r=ros1: rosbags_count(p, r),
+                    lambda p=path: sonarlab_count(p),
+                    lambda p=path, r=ros1: rosbags_open(p, r),
+                    lambda p=path: sonarlab_open(p),
+                ],
+                args.repeat,
+            )
             assert n_ref == n_sl == args.pings, (n_ref, n_sl)
             print(
                 f"{name:<14} {size / 1e6:7.1f} {n_ref / t_ref:16,.0f} {n_sl / t_sl:17,.0f} "
