@@ -16,9 +16,9 @@ messages, the usual case for a sonar), and the sonar payloads are handed in plac
 :class:`~sonarlab.io.messages.MessageDecoder`, one chunk or ``batch_messages`` at a time. This is
 several times faster than iterating over ``mcap``'s message objects (see
 ``benchmarks/bench_mcap.py``), and memory holds a few chunks and a batch at a time. By default a
-worker thread reads and decompresses the next two chunks while the calling thread decodes
-(``prefetch``). Typestores are built once per set of schemas, so opening many logs of one
-recorder parses its definitions once.
+worker thread reads and decompresses the next chunks (up to 4 MiB of them, at least two) while
+the calling thread decodes (``prefetch``). Typestores are built once per set of schemas, so
+opening many logs of one recorder parses its definitions once.
 
 Chunk CRCs are always checked: a flipped byte in a stored (incompressible) zstd block decompresses
 without error, and only the CRC shows it. Time intervals (``pings(start_ns, stop_ns)``) are
@@ -560,8 +560,9 @@ class McapLog(Log):
             default, :data:`DEFAULT_BATCH_MESSAGES`).
         record_size_limit: Largest record or decompressed chunk, in bytes, that the reader will
             hold; larger lengths are treated as damage.
-        prefetch: Read and decompress the next chunks in a worker thread while decoding (two
-            chunks ahead at most); False does everything in the calling thread.
+        prefetch: Read and decompress the next chunks in a worker thread while decoding (up to
+            4 MiB of stored chunks ahead, at least two); False does everything in the calling
+            thread.
 
     Raises:
         LogFormatError: the file was cut before its first complete message, or is not MCAP.
