@@ -178,3 +178,86 @@ def test_sequences_of_variable_structs_fall_back() -> None:
 def test_normalize_type() -> None:
     assert normalize_type("ping360_sonar/SonarEcho") == "ping360_sonar/msg/SonarEcho"
     assert normalize_type("ping360_sonar_msgs/msg/SonarEcho") == "ping360_sonar_msgs/msg/SonarEcho"
+
+
+def assert_same_columns(a: dict[str, Any], b: dict[str, Any]) -> None:
+    assert set(a) == set(b)
+    for path, col in a.items():
+        assert col.values.dtype == b[path].values.dtype, path
+        np.testing.assert_array_equal(col.values, b[path].values, err_msg=path)
+        if col.counts is None:
+            assert b[path].counts is None, path
+        else:
+            np.testing.assert_array_equal(col.counts, b[path].counts, err_msg=path)
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+@settings(max_examples=40, deadline=None)
+@given(
+    layout=st.tuples(
+        st.text(max_size=7), st.integers(0, 12), st.integers(0, 4), st.integers(0, 3), st.integers(0, 3)
+    ),
+    secs=st.lists(st.integers(0, 2**31 - 1), min_size=2, max_size=9),
+)
+def test_messages_of_one_layout_are_walked_once_with_the_same_columns(
+    encoding: Encoding,
+    layout: tuple[str, int, int, int, int],
+    secs: list[int],
+) -> None:
+    """Messages that share every count are read at one offset; the columns are those of the walk
+    with one position per message, and those of rosbags."""
+    from sonarlab.io import rosmsg
+
+    msgs, raw = build(encoding, [(sec, *layout) for sec in secs])
+    assert len({len(r) for r in raw}) == 1
+    once = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(rosmsg, "UNIFORM_LAYOUTS", False)
+        each = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    assert not once.bad.any() and not each.bad.any()
+    assert_same_columns(once.columns, each.columns)
+    slow = columns_from_objects(msgs, PATHS)
+    for path in PATHS:
+        np.testing.assert_array_equal(once.columns[path].values, slow[path].values, err_msg=path)
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_messages_of_one_length_but_two_layouts_are_walked_one_by_one(encoding: Encoding) -> None:
+    """A longer frame id and fewer samples: the same length, other offsets."""
+    by_length: dict[int, tuple[int, str, int, int, int, int]] = {}
+    specs = []
+    for k in range(9):
+        for n in range(13):
+            spec = (k, "f" * k, n, 1, 0, 0)
+            length = len(build(encoding, [spec])[1][0])
+            if length in by_length and by_length[length][2] != n:
+                specs = [by_length[length], spec]
+                break
+            by_length[length] = spec
+        if specs:
+            break
+    msgs, raw = build(encoding, specs)
+    assert len(raw[0]) == len(raw[1]) and specs[0][2] != specs[1][2]
+    fast = decode_columns(raw * 3, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    slow = columns_from_objects(msgs * 3, PATHS)
+    assert not fast.bad.any()
+    for path in PATHS:
+        a, b = fast.columns[path], slow[path]
+        if a.counts is not None:
+            np.testing.assert_array_equal(a.counts, b.counts, err_msg=path)
+            w = int(a.counts.max())
+            valid = np.arange(w)[None, :] < a.counts[:, None]
+            np.testing.assert_array_equal(a.values[:, :w][valid], b.values[:, :w][valid], err_msg=path)
+        else:
+            np.testing.assert_array_equal(a.values, b.values, err_msg=path)
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_messages_of_one_layout_cut_short_are_found_bad(encoding: Encoding) -> None:
+    """Every message cut at the same byte: the one-offset walk gives up, the per-message walk
+    marks each one bad with its reason."""
+    _, raw = build(encoding, [(s, "ab", 6, 2, 1, 1) for s in range(4)])
+    cut = [r[:-3] for r in raw]
+    out = decode_columns(cut, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+    assert out.bad.all()
+    assert set(out.reasons) == {0, 1, 2, 3}

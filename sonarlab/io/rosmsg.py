@@ -58,6 +58,9 @@ _PRIMITIVES: dict[str, str] = {
 # rosbags node types (rosbags.interfaces.Nodetype): BASE=1, NAME=2, ARRAY=3, SEQUENCE=4.
 _BASE, _NAME, _ARRAY, _SEQUENCE = 1, 2, 3, 4
 
+UNIFORM_LAYOUTS = True
+"""Walk batches whose messages share one layout with one position (tests turn it off to compare)."""
+
 
 class Unsupported(Exception):  # noqa: N818 - a signal to fall back, not an error a user sees
     """The fast decoder cannot handle this layout; deserialize message by message instead."""
@@ -218,7 +221,7 @@ class _Walker:
                 self.walk(desc[1], f"{path}.")
             elif kind in (_ARRAY, _SEQUENCE):
                 sub, fixed = desc[1]
-                count = self._count() if kind == _SEQUENCE else np.full(len(self.pos), int(fixed), np.int64)
+                count = self._count() if kind == _SEQUENCE else self._fixed(int(fixed))
                 if int(sub[0]) == _BASE:
                     self._primitive_sequence(path, sub[1][0], count)
                 else:
@@ -226,6 +229,9 @@ class _Walker:
             else:  # pragma: no cover - rosbags knows no other node types
                 msg = f"node type {kind}"
                 raise Unsupported(msg)
+
+    def _fixed(self, count: int) -> npt.NDArray[np.int64]:
+        return np.full(len(self.pos), count, np.int64)
 
     def _primitive_sequence(self, path: str, base: str, count: npt.NDArray[np.int64]) -> None:
         if base == "string":
@@ -318,6 +324,144 @@ class _Walker:
                 values = np.zeros((len(count), 0), dtype=np.dtype("<" + dtype))
             self.columns[full] = Column(values, count.copy())
         self.pos = self.pos + nbytes
+
+
+class _NotUniform(Exception):  # noqa: N818 - a signal to walk message by message position
+    """The messages of a batch do not all share one layout."""
+
+
+class _UniformWalker(_Walker):
+    """The walk for messages that all share one layout: one position for all of them.
+
+    Messages of one length at a fixed stride, whose every sequence count and string length is
+    the same, have every field at the same offset: the walk follows one offset (Python ints)
+    and reads each count once for all messages to check that it is the same, and each wanted
+    field is one strided view. Anything else (a count that differs, a field past the end)
+    raises :class:`_NotUniform`, and the batch is walked with one position per message, which
+    gives the same columns and finds the bad messages.
+    """
+
+    def __init__(
+        self,
+        buf: npt.NDArray[np.uint8],
+        starts: npt.NDArray[np.int64],
+        length: int,
+        step: int,
+        encoding: Encoding,
+        typestore: Any,
+        wanted: set[str],
+    ) -> None:
+        n = len(starts)
+        super().__init__(buf, starts[:1], starts[:1] + length, encoding, typestore, wanted)
+        self.n = n
+        self.step = step
+        self.first = int(self.origin[0])
+        self.rel = 0
+        self.room = length - (4 if self.cdr else 0)
+        self.bad = np.zeros(n, dtype=bool)
+
+    def _align(self, size: int) -> None:
+        if self.cdr and size > 1:
+            a = min(size, 8)
+            self.rel = (self.rel + a - 1) // a * a
+
+    def _need(self, nbytes: int) -> None:
+        if self.rel + nbytes > self.room:
+            raise _NotUniform
+
+    def _field(self, offset: int, dtype: str) -> npt.NDArray[Any]:
+        dt = np.dtype("<" + dtype)
+        at = self.first + offset
+        if self.buf.flags.c_contiguous:
+            view = np.ndarray(shape=(self.n,), dtype=dt, buffer=self.buf, offset=at, strides=(self.step,))
+            return view.copy()
+        raw = np.lib.stride_tricks.as_strided(
+            self.buf[at:], shape=(self.n, dt.itemsize), strides=(self.step, 1), writeable=False
+        )
+        return np.ascontiguousarray(raw).view(dt).reshape(self.n)
+
+    def _primitive(self, path: str, dtype: str) -> None:
+        size = np.dtype(dtype).itemsize
+        self._align(size)
+        self._need(size)
+        if path in self.wanted:
+            self.columns[path] = Column(self._field(self.rel, dtype))
+        self.rel += size
+
+    def _count(self) -> int:  # type: ignore[override]
+        self._align(4)
+        self._need(4)
+        counts = self._field(self.rel, "u4")
+        value = int(counts[0])
+        if (counts != value).any():
+            raise _NotUniform
+        self.rel += 4
+        return value
+
+    def _string(self) -> None:
+        length = self._count()
+        self._need(length)
+        self.rel += length
+
+    def _fixed(self, count: int) -> int:  # type: ignore[override]
+        return count
+
+    def _primitive_sequence(self, path: str, base: str, count: int) -> None:  # type: ignore[override]
+        if base == "string":
+            if count > 0:
+                raise Unsupported("sequences of strings")
+            return
+        if base not in _PRIMITIVES:
+            msg = f"sequence of {base}"
+            raise Unsupported(msg)
+        dt = np.dtype("<" + _PRIMITIVES[base])
+        if count > 0:
+            self._align(dt.itemsize)
+        self._need(count * dt.itemsize)
+        if path in self.wanted:
+            if count:
+                pos = self.first + self.rel + self.step * np.arange(self.n, dtype=np.int64)
+                values = _rows(self.buf, pos, np.full(self.n, count, np.int64), count, dt)
+            else:
+                values = np.zeros((self.n, 0), dtype=dt)
+            self.columns[path] = Column(values, np.full(self.n, count, np.int64))
+        self.rel += count * dt.itemsize
+
+    def _struct_sequence(self, path: str, typename: str, count: int) -> None:  # type: ignore[override]
+        layout, stride, align = self._struct_layout(typename)
+        if self.cdr and align > 1 and count > 0:
+            self.rel = (self.rel + align - 1) // align * align
+        last = layout[-1][2] + np.dtype(layout[-1][1]).itemsize if layout else 0
+        nbytes = (count - 1) * stride + last if count > 0 else 0
+        self._need(nbytes)
+        for sub, dtype, off in layout:
+            full = f"{path}[].{sub}"
+            if full not in self.wanted:
+                continue
+            dt = np.dtype("<" + dtype)
+            if count:
+                raw = np.lib.stride_tricks.as_strided(
+                    self.buf[self.first + self.rel + off :],
+                    shape=(self.n, count, dt.itemsize),
+                    strides=(self.step, stride, 1),
+                    writeable=False,
+                )
+                values = np.ascontiguousarray(raw).view(dt).reshape(self.n, count)
+            else:
+                values = np.zeros((self.n, 0), dtype=dt)
+            self.columns[full] = Column(values, np.full(self.n, count, np.int64))
+        self.rel += nbytes
+
+
+def _uniform_step(starts: npt.NDArray[np.int64], lengths: npt.NDArray[np.int64]) -> int | None:
+    """The stride between messages of one length at a fixed stride, else None."""
+    n = len(starts)
+    if n < 2 or not (lengths == lengths[0]).all():
+        return None
+    step = int(starts[1] - starts[0])
+    if step < 0 or not (np.diff(starts) == step).all():
+        return None
+    return step
 
 
 def _rows(
@@ -440,6 +584,15 @@ def decode_columns(
         starts = ends - lengths
         # Padding keeps the gathers of bad messages (redirected to offset 0) in bounds.
         buf = np.frombuffer(b"".join([*raw, bytes(16)]), dtype=np.uint8)
+    step = _uniform_step(starts, lengths) if UNIFORM_LAYOUTS else None
+    if step is not None and (encoding != "cdr" or (lengths[0] >= 4 and (buf[starts + 1] == 1).all())):
+        uniform = _UniformWalker(buf, starts, int(lengths[0]), step, encoding, typestore, set(paths))
+        try:
+            uniform.walk(normalize_type(msgtype), "")
+        except _NotUniform:
+            pass
+        else:
+            return Decoded(uniform.columns, uniform.bad, {})
     walker = _Walker(buf, starts, ends, encoding, typestore, set(paths))
     if encoding == "cdr":
         short = lengths < 4
