@@ -288,3 +288,106 @@ def test_rows_that_are_not_a_bags(tmp_path: Path) -> None:
     con.close()
     with pytest.raises(PageFormatError, match="row id"):
         by_pages(db, root, 1)
+
+
+# -- pages written by hand: layouts SQLite reads but never writes ------------------------------
+
+
+def varint(value: int, pad: int = 0) -> bytes:
+    """A SQLite varint of ``value`` (< 2**56), with ``pad`` leading zero groups (SQLite reads them)."""
+    groups = [value & 0x7F]
+    value >>= 7
+    while value:
+        groups.append(value & 0x7F)
+        value >>= 7
+    groups += [0] * pad
+    assert len(groups) <= 8
+    return bytes([g | 0x80 for g in reversed(groups[1:])] + [groups[0]])
+
+
+def local_size(payload: int, usable: int) -> int:
+    """Bytes of a table leaf cell's payload kept in the cell (the rest spills)."""
+    x, m = usable - 35, (usable - 12) * 32 // 255 - 23
+    if payload <= x:
+        return payload
+    k = m + (payload - m) % (usable - 4)
+    return k if k <= x else m
+
+
+def write_leaf(path: Path, page_no: int, cells: Sequence[bytes], page_size: int) -> None:
+    """Page ``page_no`` (not page 1) rewritten as a table leaf holding ``cells`` in this order."""
+    page = bytearray(page_size)
+    end = page_size
+    pointers = b""
+    for cell in cells:
+        end -= len(cell)
+        page[end : end + len(cell)] = cell
+        pointers += end.to_bytes(2, "big")
+    assert 8 + len(pointers) <= end
+    page[:8] = bytes([0x0D, 0, 0]) + len(cells).to_bytes(2, "big") + end.to_bytes(2, "big") + b"\x00"
+    page[8 : 8 + len(pointers)] = pointers
+    with path.open("r+b") as f:
+        f.seek((page_no - 1) * page_size)
+        f.write(page)
+
+
+def append_chain(path: Path, tail: bytes, page_size: int, *, backwards: bool = False) -> int:
+    """``tail`` written to new overflow pages at the end of the file; the chain's first page.
+
+    ``backwards``: the chain runs from the last new page down to the first (not a run).
+    """
+    data = bytearray(path.read_bytes())
+    n = len(data) // page_size
+    per = page_size - 4
+    parts = [tail[i : i + per] for i in range(0, len(tail), per)]
+    pages = list(range(n + 1, n + 1 + len(parts)))
+    if backwards:
+        pages.reverse()
+    new = bytearray(len(parts) * page_size)
+    for j, (page, part) in enumerate(zip(pages, parts, strict=True)):
+        nxt = pages[j + 1] if j + 1 < len(pages) else 0
+        at = (page - n - 1) * page_size
+        new[at : at + 4 + len(part)] = nxt.to_bytes(4, "big") + part
+    data += new
+    data[28:32] = (n + len(parts)).to_bytes(4, "big")  # the page count, valid for this change
+    path.write_bytes(bytes(data))
+    return pages[0]
+
+
+def leaf_cell(rowid: int, record: bytes, usable: int, overflow: int | None = None) -> tuple[bytes, bytes]:
+    """A table leaf cell for ``record``, and the part of the record that must go to overflow pages."""
+    local = local_size(len(record), usable)
+    head = varint(len(record)) + varint(rowid) + record[:local]
+    if local == len(record):
+        return head, b""
+    assert overflow is not None
+    return head + overflow.to_bytes(4, "big"), record[local:]
+
+
+def test_overflow_chains_sharing_pages_cannot_take_more_memory_than_the_file(tmp_path: Path) -> None:
+    """Cells of one leaf all pointing at one chain that is not a run (damage SQLite reads
+    without complaint): the chains of a block claim many times the file's pages, and the page
+    reader must stop before reading them (it would hold every copy at once)."""
+    import tracemalloc
+
+    ps = 1024
+    db = tmp_path / "shared.db3"
+    root = make_db(db, [], page_size=ps, index=False)
+    data = random.Random(3).randbytes(200_000)
+    types = bytes([0, 1, 1]) + varint(12 + 2 * len(data))
+    records = [varint(1 + len(types)) + types + bytes([1, k]) + data for k in range(8)]
+    tail = leaf_cell(1, records[0], ps, 0)[1]
+    first = append_chain(db, tail, ps, backwards=True)
+    cells = [leaf_cell(k + 1, r, ps, first)[0] for k, r in enumerate(records)]
+    assert all(leaf_cell(k + 1, r, ps, first)[1] == tail for k, r in enumerate(records))
+    write_leaf(db, root, cells, ps)
+    assert len(by_sqlite(db, 1)) == 8  # SQLite reads the shared chain for each row
+    size = db.stat().st_size
+    tracemalloc.start()
+    try:
+        with pytest.raises(PageFormatError, match="overflow"):
+            by_pages(db, root, 1)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < size, (peak, size)

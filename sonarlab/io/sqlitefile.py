@@ -460,10 +460,12 @@ class SqliteFile:
         n_pages = -(-need // per)
         if (need <= 0).any() or (first < 2).any() or (first > self.n_pages).any():
             raise PageFormatError("an overflow chain leaving the file")
+        # a page belongs to one chain at most: more than the file's pages is damage (chains
+        # sharing pages), checked before any is read, however they are followed
+        if int(n_pages.sum()) > self.n_pages:
+            raise PageFormatError("overflow chains longer than the file")
         # a chain whose run would pass the end of the file cannot be one: it is followed
         guess = np.where(first + n_pages - 1 <= self.n_pages, n_pages, 0)
-        if int(guess.sum()) > self.n_pages:  # a page belongs to one chain at most
-            raise PageFormatError("overflow chains longer than the file")
         chain = np.repeat(np.arange(need.size), guess)
         k = np.arange(chain.size) - np.repeat(np.cumsum(guess) - guess, guess)
         pages = first[chain] + k
