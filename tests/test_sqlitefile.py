@@ -391,3 +391,26 @@ def test_overflow_chains_sharing_pages_cannot_take_more_memory_than_the_file(tmp
     finally:
         tracemalloc.stop()
     assert peak < size, (peak, size)
+
+
+def test_a_topic_id_that_spills_to_an_overflow_page_is_not_misread(tmp_path: Path) -> None:
+    """A record header padded with zero varint groups (SQLite reads it, never writes it) pushes
+    the topic id past the cell's local bytes: the page reader must not read it from the cell."""
+    ps = 512
+    db = tmp_path / "padded.db3"
+    root = make_db(db, [], page_size=ps, index=False)
+    # header of 36 bytes: size 4, then id 8, topic 8, timestamp 8, data 8 (minimal: 6 bytes)
+    length = 1460  # the payload 1505 keeps only M = 39 bytes in the cell: the topic id spills
+    header = varint(36, 3) + varint(0, 7) + varint(6, 7) + varint(1, 7) + varint(12 + 2 * length, 6)
+    assert len(header) == 36
+    record = header + (1).to_bytes(8, "big") + bytes([7]) + bytes(range(256)) * 5 + bytes(length - 1280)
+    assert local_size(len(record), ps) == 39
+    first = append_chain(db, leaf_cell(1, record, ps, 0)[1], ps)
+    write_leaf(db, root, [leaf_cell(1, record, ps, first)[0]], ps)
+    expected = by_sqlite(db, 1)
+    assert [(i, t, len(d)) for i, t, d in expected] == [(1, 7, length)]
+    try:
+        got = by_pages(db, root, 1)
+    except PageFormatError:
+        return
+    assert got == expected

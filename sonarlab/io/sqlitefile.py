@@ -362,6 +362,8 @@ class SqliteFile:
         length = (t_data - 12) // 2
         if (hsize + s_topic + s_stamp + length != payload).any():
             raise PageFormatError("a record whose columns do not add up to its payload")
+        if (hsize + s_topic + s_stamp > local).any():  # only with padded varints in the header
+            raise PageFormatError("a record whose topic id or timestamp spills to an overflow page")
         body = start + hsize
         keep = np.flatnonzero(_integers(buf, body, t_topic) == topic_id)
         if keep.size == 0:
