@@ -1299,3 +1299,27 @@ def test_the_page_reader_is_not_used_beside_a_write_ahead_log(tmp_path: Path) ->
     got = read_pings(sl.open_log(db))
     full = read_pings(sl.open_log(SONARECHO2))
     assert_same_pings(got, full.take(np.arange(4, len(full))))
+
+
+def test_the_page_reader_stopping_after_the_largest_row_id(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The page reader stops after a block whose last row id is 2**63 - 1 (rows in the wrong
+    order between leaf pages, say): no row can follow it, and sqlite3 has nothing to resume."""
+    from sonarlab.io import sqlitefile
+
+    _, db = copy_folder(tmp_path)
+    con = sqlite3.connect(db)
+    (last,) = con.execute("SELECT max(id) FROM messages").fetchone()
+    con.execute("UPDATE messages SET id = ? WHERE id = ?", (2**63 - 1, last))
+    con.commit()
+    con.close()
+    real = sqlitefile.SqliteFile.messages
+
+    def stops(self: Any, *args: Any, **kwargs: Any) -> Any:
+        yield from real(self, *args, **kwargs)
+        raise sqlitefile.PageFormatError("row ids out of order between leaf pages")
+
+    monkeypatch.setattr(sqlitefile.SqliteFile, "messages", stops)
+    got = read_pings(sl.open_log(db))
+    assert_same_pings(got, read_pings(sl.open_log(SONARECHO2)))

@@ -1956,7 +1956,8 @@ class Rosbag2Log(_BagLog):
                         next_id = int(b.ids[-1]) + 1
                         yield _RowBlock(b.buf, b.starts, b.ends, b.t_log, b.ids)
             except (PageFormatError, OSError):
-                pass
+                if next_id > 2**63 - 1:
+                    return  # the last row read had the largest id there is: none can follow
             else:
                 return
         for rows in self._rows(con, db, tid, next_id):
