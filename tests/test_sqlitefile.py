@@ -37,14 +37,34 @@ def make_db(
     refill: Sequence[tuple[int | None, int, int, bytes]] = (),
     vacuum: bool = False,
     index: bool = True,
+    reserved: int = 0,
+    shuffle: random.Random | None = None,
 ) -> int:
-    """Write a ``messages`` table with SQLite; the root page of the table."""
+    """Write a ``messages`` table with SQLite; the root page of the table.
+
+    ``reserved``: bytes reserved at the end of every page (no pragma sets it: byte 20 of the
+    header of a fresh empty database is patched, with the free-space start of its page 1).
+    ``shuffle``: the rows are inserted in a random order (their ids are given).
+    """
     con = sqlite3.connect(path)
     con.execute(f"PRAGMA page_size = {page_size}")
     con.execute(f"PRAGMA auto_vacuum = {auto_vacuum}")
+    if reserved:
+        con.execute("PRAGMA user_version = 1")  # writes page 1
+        con.commit()
+        con.close()
+        head = bytearray(path.read_bytes())
+        assert len(head) == page_size and head[20] == 0
+        head[20] = reserved
+        head[105:107] = ((page_size - reserved) % 65536).to_bytes(2, "big")
+        path.write_bytes(bytes(head))
+        con = sqlite3.connect(path)
     con.execute(SCHEMA)
     if index:
         con.execute("CREATE INDEX timestamp_idx ON messages (timestamp ASC)")
+    if shuffle is not None:
+        rows = [(k + 1 if r[0] is None else r[0], *r[1:]) for k, r in enumerate(rows)]
+        rows = shuffle.sample(rows, len(rows))
     con.executemany("INSERT INTO messages VALUES (?, ?, ?, ?)", rows)
     if delete:
         con.executemany("DELETE FROM messages WHERE id = ?", [(i,) for i in delete])
@@ -54,6 +74,8 @@ def make_db(
         con.commit()
     if vacuum:
         con.execute("VACUUM")
+    assert con.execute("PRAGMA integrity_check").fetchall() == [("ok",)]
+    assert path.read_bytes()[20] == reserved
     (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
     con.close()
     return int(root)
@@ -135,6 +157,8 @@ def test_a_bag_sized_table_reads_as_sqlite_does(tmp_path: Path) -> None:
     big_ids=st.booleans(),
     delete_every=st.sampled_from([0, 2, 3, 7]),
     vacuum=st.booleans(),
+    reserved=st.sampled_from([0, 0, 1, 7, 32]),
+    shuffle=st.booleans(),
     seed=st.integers(0, 2**32 - 1),
 )
 def test_any_layout_reads_as_sqlite_does(
@@ -146,6 +170,8 @@ def test_any_layout_reads_as_sqlite_does(
     big_ids: bool,
     delete_every: int,
     vacuum: bool,
+    reserved: int,
+    shuffle: bool,
     seed: int,
 ) -> None:
     rng = random.Random(seed)
@@ -165,10 +191,52 @@ def test_any_layout_reads_as_sqlite_does(
     delete = [i for k, i in enumerate(con_ids) if delete_every and k % delete_every == 0]
     refill = [] if big_ids or vacuum else [(None, r[1], r[2], r[3][::-1] + b"+") for r in rows[::2]]
     root = make_db(
-        db, rows, page_size=page_size, auto_vacuum=auto_vacuum, delete=delete, refill=refill, vacuum=vacuum
+        db,
+        rows,
+        page_size=page_size,
+        auto_vacuum=auto_vacuum,
+        delete=delete,
+        refill=refill,
+        vacuum=vacuum,
+        reserved=reserved,
+        shuffle=rng if shuffle else None,
     )
     for topic in (0, 1, 2, 300, -5):
         got = by_pages(db, root, topic, batch=rng.choice([1, 7, 100]), fixed_stride=rng.random() < 0.5)
+        assert got == by_sqlite(db, topic)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    n=st.integers(1500, 4000),
+    reserved=st.sampled_from([0, 32]),
+    auto_vacuum=st.sampled_from([0, 1]),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_a_deep_tree_of_tiny_pages_reads_as_sqlite_does(
+    tmp_path_factory: pytest.TempPathFactory, n: int, reserved: int, auto_vacuum: int, seed: int
+) -> None:
+    """Small rows in 512-byte pages, inserted in a random order, some deleted: a tree of three
+    or four levels whose interior pages are many and half full."""
+    rng = random.Random(seed)
+    ids = rng.sample(range(-(2**40), 2**40), n)
+    rows = [
+        (i, rng.choice([1, 2, 3]), rng.randrange(-(2**63), 2**63), rng.randbytes(rng.choice([0, 5, 60, 700])))
+        for i in ids
+    ]
+    db = tmp_path_factory.mktemp("deep") / "d.db3"
+    delete = rng.sample(ids, n // 3)
+    root = make_db(
+        db, rows, page_size=512, auto_vacuum=auto_vacuum, delete=delete, reserved=reserved, shuffle=rng
+    )
+    con = sqlite3.connect(db)
+    (interior,) = con.execute(
+        "SELECT count(*) FROM dbstat WHERE name = 'messages' AND pagetype = 'internal'"
+    ).fetchone()
+    con.close()
+    assert interior >= 10
+    for topic in (1, 2, 3):
+        got = by_pages(db, root, topic, batch=rng.choice([1, 50, 4096]), fixed_stride=rng.random() < 0.5)
         assert got == by_sqlite(db, topic)
 
 

@@ -129,7 +129,10 @@ def _fixed_stride(block: MessageBlock) -> MessageBlock:
     if lengths.size < 2:
         return block
     width = int(lengths.max())
-    if width == 0 or width * lengths.size > 2 * int(lengths.sum()) + (1 << 16):
+    if width == 0:  # empty messages: all at one offset
+        zero = np.zeros(lengths.size, np.int64)
+        return MessageBlock(block.buf, zero, zero, block.t_log, block.ids)
+    if width * lengths.size > 2 * int(lengths.sum()) + (1 << 16):
         return block
     starts = np.arange(lengths.size, dtype=np.int64) * width
     if (block.starts == starts).all():
