@@ -181,13 +181,18 @@ def test_normalize_type() -> None:
 
 
 def assert_same_columns(a: dict[str, Any], b: dict[str, Any]) -> None:
+    """Same values, and arrays of the same kind: dtype with its byte order, shape, whether
+    they may be written to (a read-only column is a view of the messages' buffer)."""
     assert set(a) == set(b)
     for path, col in a.items():
-        assert col.values.dtype == b[path].values.dtype, path
+        assert col.values.dtype.str == b[path].values.dtype.str, path
+        assert col.values.shape == b[path].values.shape, path
+        assert col.values.flags.writeable == b[path].values.flags.writeable, path
         np.testing.assert_array_equal(col.values, b[path].values, err_msg=path)
         if col.counts is None:
             assert b[path].counts is None, path
         else:
+            assert col.counts.dtype == b[path].counts.dtype == np.int64, path
             np.testing.assert_array_equal(col.counts, b[path].counts, err_msg=path)
 
 
@@ -261,3 +266,34 @@ def test_messages_of_one_layout_cut_short_are_found_bad(encoding: Encoding) -> N
     out = decode_columns(cut, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
     assert out.bad.all()
     assert set(out.reasons) == {0, 1, 2, 3}
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+@pytest.mark.parametrize("gap", [0, 3])
+def test_one_layout_of_arrays_of_one_field_structs_gives_arrays_of_their_own(
+    encoding: Encoding, gap: int
+) -> None:
+    """ROS1 messages of only ``std_msgs/Float64[2]`` lie back to back with no gap: the elements
+    of every message then form one contiguous block, and the one-offset walk must still copy
+    them (as the per-message walk does), not hand out a read-only view of the buffer."""
+    from sonarlab.io import rosmsg
+    from sonarlab.io.rosmsg import Packed
+
+    ts = get_typestore(Stores.ROS2_HUMBLE if encoding == "cdr" else Stores.ROS1_NOETIC)
+    ts.register(get_types_from_msg("std_msgs/Float64[2] a\n", "t/msg/Pairs"))
+    f64, pairs = ts.types["std_msgs/msg/Float64"], ts.types["t/msg/Pairs"]
+    ser = ts.serialize_cdr if encoding == "cdr" else ts.serialize_ros1
+    raw = [bytes(ser(pairs(a=[f64(data=i), f64(data=-i)]), "t/msg/Pairs")) for i in range(5)]
+    size = len(raw[0])
+    buf = np.frombuffer(b"".join(r + b"\xaa" * gap for r in raw), np.uint8)
+    starts = np.arange(len(raw)) * (size + gap)
+    paths = ["a[].data"]
+    for messages in (raw, Packed(buf, starts, starts + size)):
+        once = decode_columns(messages, "t/msg/Pairs", ts, encoding=encoding, paths=paths)
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(rosmsg, "UNIFORM_LAYOUTS", False)
+            each = decode_columns(messages, "t/msg/Pairs", ts, encoding=encoding, paths=paths)
+        assert_same_columns(once.columns, each.columns)
+        np.testing.assert_array_equal(once.columns["a[].data"].values, [[i, -i] for i in range(5)])
+        for path in paths:
+            assert not np.shares_memory(once.columns[path].values, buf), path

@@ -378,7 +378,8 @@ class _UniformWalker(_Walker):
         raw = np.lib.stride_tricks.as_strided(
             self.buf[at:], shape=(self.n, dt.itemsize), strides=(self.step, 1), writeable=False
         )
-        return np.ascontiguousarray(raw).view(dt).reshape(self.n)
+        # a copy even where the view is contiguous (messages of this one field back to back)
+        return raw.copy().view(dt).reshape(self.n)
 
     def _primitive(self, path: str, dtype: str) -> None:
         size = np.dtype(dtype).itemsize
@@ -446,7 +447,9 @@ class _UniformWalker(_Walker):
                     strides=(self.step, stride, 1),
                     writeable=False,
                 )
-                values = np.ascontiguousarray(raw).view(dt).reshape(self.n, count)
+                # a copy even where the view is contiguous (ROS1 messages of only this array
+                # of one-field structs, back to back), as the per-message walk gives
+                values = raw.copy().view(dt).reshape(self.n, count)
             else:
                 values = np.zeros((self.n, 0), dtype=dt)
             self.columns[full] = Column(values, np.full(self.n, count, np.int64))
