@@ -297,3 +297,29 @@ def test_one_layout_of_arrays_of_one_field_structs_gives_arrays_of_their_own(
         np.testing.assert_array_equal(once.columns["a[].data"].values, [[i, -i] for i in range(5)])
         for path in paths:
             assert not np.shares_memory(once.columns[path].values, buf), path
+
+
+@pytest.mark.parametrize("encoding", ["cdr", "ros1"])
+def test_a_packed_block_that_is_a_strided_view_reads_its_own_bytes(encoding: Encoding) -> None:
+    """The walks read fields through views of one byte stride: a block given as a strided view
+    (every other byte of a larger array) must give the columns of the same bytes made contiguous."""
+    from sonarlab.io.rosmsg import Packed
+
+    _, raw = build(encoding, [(s, "ab", 5, 2, 1, 1) for s in range(6)] + [(9, "abc", 1, 0, 0, 2)])
+    ends = np.cumsum([len(r) for r in raw])
+    starts = ends - [len(r) for r in raw]
+    flat = np.frombuffer(b"".join(raw), np.uint8)
+    wide = np.zeros(2 * flat.size, np.uint8)
+    wide[::2] = flat
+    for n in (6, 7):  # one layout, then two
+        want = decode_columns(
+            Packed(flat, starts[:n], ends[:n]), TYPE, STORES[encoding], encoding=encoding, paths=PATHS
+        )
+        got = decode_columns(
+            Packed(wide[::2], starts[:n], ends[:n]),
+            TYPE,
+            STORES[encoding],
+            encoding=encoding,
+            paths=PATHS,
+        )
+        assert_same_columns(got.columns, want.columns)

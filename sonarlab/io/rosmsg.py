@@ -519,7 +519,8 @@ class Packed(Sequence[memoryview]):
     __slots__ = ("buf", "ends", "starts")
 
     def __init__(self, buf: npt.NDArray[np.uint8], starts: npt.ArrayLike, ends: npt.ArrayLike) -> None:
-        self.buf = np.asarray(buf, dtype=np.uint8).reshape(-1)
+        # contiguous: the walks read fields through views of a one-byte stride
+        self.buf = np.ascontiguousarray(np.asarray(buf, dtype=np.uint8).reshape(-1))
         self.starts: npt.NDArray[np.int64] = np.asarray(starts, dtype=np.int64).reshape(-1)
         self.ends: npt.NDArray[np.int64] = np.asarray(ends, dtype=np.int64).reshape(-1)
         if self.starts.shape != self.ends.shape:
