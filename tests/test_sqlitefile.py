@@ -482,3 +482,32 @@ def test_a_topic_id_that_spills_to_an_overflow_page_is_not_misread(tmp_path: Pat
     except PageFormatError:
         return
     assert got == expected
+
+
+def test_blocks_of_large_messages_packed_in_their_pages_stay_bounded(tmp_path: Path) -> None:
+    """Large messages of a length whose cells keep only M bytes on the page: eight of them per
+    leaf page, so the first look at eight pages met 64 of them at once. A block holds about
+    6 MiB of data, a page more at most."""
+    usable, m = 4096, (4096 - 12) * 32 // 255 - 23
+    length = next(
+        n
+        for n in range(150_000, 160_000)
+        if local_size(len(varint(12 + 2 * n)) + 4 + 0 + 1 + n, usable) == m  # header, topic 1, stamp, data
+    )
+    db = tmp_path / "large.db3"
+    rng = random.Random(2)
+    root = make_db(db, [(None, 1, 5 + k % 100, rng.randbytes(length)) for k in range(120)], index=False)
+    con = sqlite3.connect(db)
+    (per_page,) = con.execute(
+        "SELECT max(ncell) FROM dbstat WHERE name = 'messages' AND pagetype = 'leaf'"
+    ).fetchone()
+    con.close()
+    assert per_page >= 7
+    got = []
+    for b in SqliteFile(db).messages(root, 1, 4096, fixed_stride=True):
+        assert int((b.ends - b.starts).sum()) <= (6 << 20) + per_page * length
+        got += [
+            (int(i), int(t), b.buf[s:e].tobytes())
+            for i, t, s, e in zip(b.ids, b.t_log, b.starts, b.ends, strict=True)
+        ]
+    assert got == by_sqlite(db, 1)

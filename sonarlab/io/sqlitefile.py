@@ -307,10 +307,10 @@ class SqliteFile:
             i += block.size
             return block
 
-        def work(fd: int, pages: npt.NDArray[np.int64]) -> MessageBlock:
+        def work(fd: int, pages: npt.NDArray[np.int64]) -> tuple[MessageBlock, int]:
             buf, base = self._read_pages(fd, pages)
-            out = self._rows(fd, buf, base, topic_id)
-            return _fixed_stride(out) if fixed_stride else out
+            out, used = self._rows(fd, buf, base, topic_id)
+            return (_fixed_stride(out) if fixed_stride else out), used
 
         # The next block is read and parsed in a thread while the caller decodes this one: pread
         # and the large copies let the GIL go.
@@ -319,13 +319,14 @@ class SqliteFile:
             block = plan()
             pending = pool.submit(work, fd, block)
             while block.size:
-                out = pending.result()
+                out, used = pending.result()
+                i -= block.size - used  # pages past the data bound are read again in the next block
                 if out.ids.size:
                     if last_id is not None and out.ids[0] <= last_id:
                         raise PageFormatError("row ids out of order between leaf pages")
                     last_id = int(out.ids[-1])
                 rows_seen += out.ids.size
-                pages_seen += block.size
+                pages_seen += used
                 bytes_seen += int((out.ends - out.starts).sum())
                 block = plan()
                 if block.size:
@@ -334,7 +335,13 @@ class SqliteFile:
 
     def _rows(
         self, fd: int, buf: npt.NDArray[np.uint8], base: npt.NDArray[np.int64], topic_id: int
-    ) -> MessageBlock:
+    ) -> tuple[MessageBlock, int]:
+        """The topic's rows of the leaf pages at ``base``, and how many of the pages they come from.
+
+        The rows are those of the first pages that hold about 6 MiB of the topic's data (at
+        least one page): a block planned from smaller messages before may meet large ones, and
+        a leaf page may hold several cells that spill to megabytes of overflow pages each.
+        """
         cells, which = self._cells(buf, base, _LEAF, 8)
         end_page = base[which] + self.usable
         payload, n1 = _varints(buf, cells)
@@ -369,16 +376,22 @@ class SqliteFile:
             raise PageFormatError("a record whose topic id or timestamp spills to an overflow page")
         body = start + hsize
         keep = np.flatnonzero(_integers(buf, body, t_topic) == topic_id)
+        used = base.size
         if keep.size == 0:
-            return MessageBlock(np.empty(0, np.uint8), *(np.empty(0, np.int64),) * 4)
+            return MessageBlock(np.empty(0, np.uint8), *(np.empty(0, np.int64),) * 4), used
+        if used > 1 and int(length[keep].sum()) > _BLOCK_DATA:
+            by_page = np.cumsum(np.bincount(which[keep], weights=length[keep], minlength=used))
+            used = min(int(np.searchsorted(by_page, _BLOCK_DATA)) + 1, used)
+            keep = keep[which[keep] < used]
         stamps = _integers(buf, body[keep] + s_topic[keep], t_stamp[keep])
         data_at = body[keep] + s_topic[keep] + s_stamp[keep]
         data_len = length[keep]
         ids = rowid[keep]
         spilled = np.flatnonzero(spill[keep])
         if spilled.size == 0:
-            return MessageBlock(buf, data_at, data_at + data_len, stamps, ids)
-        return self._with_overflow(fd, buf, keep, spilled, start, local, data_at, data_len, stamps, ids)
+            return MessageBlock(buf, data_at, data_at + data_len, stamps, ids), used
+        rows = self._with_overflow(fd, buf, keep, spilled, start, local, data_at, data_len, stamps, ids)
+        return rows, used
 
     @staticmethod
     def _record_headers(
