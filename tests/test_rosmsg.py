@@ -203,24 +203,38 @@ def assert_same_columns(a: dict[str, Any], b: dict[str, Any]) -> None:
         st.text(max_size=7), st.integers(0, 12), st.integers(0, 4), st.integers(0, 3), st.integers(0, 3)
     ),
     secs=st.lists(st.integers(0, 2**31 - 1), min_size=2, max_size=9),
+    gap=st.integers(0, 9),
 )
 def test_messages_of_one_layout_are_walked_once_with_the_same_columns(
     encoding: Encoding,
     layout: tuple[str, int, int, int, int],
     secs: list[int],
+    gap: int,
 ) -> None:
     """Messages that share every count are read at one offset; the columns are those of the walk
-    with one position per message, and those of rosbags."""
+    with one position per message, and those of rosbags. Also in place in one block, with
+    ``gap`` bytes between messages (record headers in an MCAP chunk, say)."""
     from sonarlab.io import rosmsg
+    from sonarlab.io.rosmsg import Packed
 
     msgs, raw = build(encoding, [(sec, *layout) for sec in secs])
     assert len({len(r) for r in raw}) == 1
-    once = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(rosmsg, "UNIFORM_LAYOUTS", False)
-        each = decode_columns(raw, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
-    assert not once.bad.any() and not each.bad.any()
-    assert_same_columns(once.columns, each.columns)
+    size = len(raw[0])
+    starts = (size + gap) * np.arange(len(raw)) + 5
+    block = np.frombuffer(b"\xee" * 5 + b"".join(r + b"\xaa" * gap for r in raw), np.uint8)
+
+    def per_message(*args: Any) -> Any:
+        raise AssertionError("one layout, walked one position per message")
+
+    for messages in (raw, Packed(block, starts, starts + size)):
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(rosmsg, "_Walker", per_message)
+            once = decode_columns(messages, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setattr(rosmsg, "UNIFORM_LAYOUTS", False)
+            each = decode_columns(messages, TYPE, STORES[encoding], encoding=encoding, paths=PATHS)
+        assert not once.bad.any() and not each.bad.any()
+        assert_same_columns(once.columns, each.columns)
     slow = columns_from_objects(msgs, PATHS)
     for path in PATHS:
         np.testing.assert_array_equal(once.columns[path].values, slow[path].values, err_msg=path)
