@@ -12,6 +12,7 @@ import random
 import sqlite3
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -511,3 +512,41 @@ def test_blocks_of_large_messages_packed_in_their_pages_stay_bounded(tmp_path: P
             for i, t, s, e in zip(b.ids, b.t_log, b.starts, b.ends, strict=True)
         ]
     assert got == by_sqlite(db, 1)
+
+
+def test_the_read_ahead_thread_keeps_order_and_ends_with_the_reader(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A block that fails in the read-ahead thread fails after the blocks before it were given
+    out, and a reader closed early, or failed, leaves no thread behind."""
+    import threading
+    import types
+
+    db = tmp_path / "t.db3"
+    root = make_db(db, [(None, 1, i, bytes(300)) for i in range(2000)])
+    whole = [b.ids.tolist() for b in SqliteFile(db).messages(root, 1, 100)]
+    assert len(whole) > 3
+
+    def alive() -> list[threading.Thread]:
+        return [t for t in threading.enumerate() if t.name.startswith("sonarlab-db3")]
+
+    reader = SqliteFile(db).messages(root, 1, 100)
+    assert next(reader).ids.tolist() == whole[0]
+    assert isinstance(reader, types.GeneratorType)
+    reader.close()
+    assert not alive()
+    real = SqliteFile._rows
+    calls = []
+
+    def fails_third(self: SqliteFile, *args: Any) -> Any:
+        calls.append(1)
+        if len(calls) == 3:
+            raise PageFormatError("damage in the third block")
+        return real(self, *args)
+
+    monkeypatch.setattr(SqliteFile, "_rows", fails_third)
+    reader = SqliteFile(db).messages(root, 1, 100)
+    assert [next(reader).ids.tolist(), next(reader).ids.tolist()] == whole[:2]
+    with pytest.raises(PageFormatError, match="third"):
+        next(reader)
+    assert not alive()
