@@ -1323,3 +1323,26 @@ def test_the_page_reader_stopping_after_the_largest_row_id(
     monkeypatch.setattr(sqlitefile.SqliteFile, "messages", stops)
     got = read_pings(sl.open_log(db))
     assert_same_pings(got, read_pings(sl.open_log(SONARECHO2)))
+
+
+def test_blocks_of_the_page_reader_are_not_joined_past_the_batch_bytes(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Messages of about 1.8 kB: the page reader's blocks hold just under 6 MiB, fewer than a
+    batch of messages; two of them joined made a copy of 12 MiB for every batch."""
+    import sonarlab.io.rosbag as rosbag_module
+
+    pings = [sonar_batch(4000, 1700, seed=s) for s in range(4)]
+    folder = write("ros2-sqlite3", tmp_path / "bag", pings)
+    joined: list[tuple[int, int]] = []
+    real = rosbag_module._sqlite_batch
+
+    def spy(blocks: list[Any], db: Path) -> Any:
+        joined.append((len(blocks), sum(b.buf.size for b in blocks)))
+        return real(blocks, db)
+
+    monkeypatch.setattr(rosbag_module, "_sqlite_batch", spy)
+    got = read_pings(Rosbag2Log(folder))
+    assert len(got) == 16000
+    assert len(joined) > 2
+    assert all(n == 1 or size <= rosbag_module._BATCH_BYTES for n, size in joined), joined

@@ -1918,6 +1918,11 @@ class Rosbag2Log(_BagLog):
                 pending: list[_RowBlock] = []
                 n_pending = size = 0
                 for block in self._blocks(con, db, tid):
+                    if pending and size + block.buf.size > _BATCH_BYTES:
+                        # a block of the page reader holds about as many bytes as a batch:
+                        # joining two would copy both into a batch of twice the bytes
+                        yield _sqlite_batch(pending, db)
+                        pending, n_pending, size = [], 0, 0
                     pending.append(block)
                     n_pending += len(block.ids)
                     size += block.buf.size
