@@ -1346,3 +1346,30 @@ def test_blocks_of_the_page_reader_are_not_joined_past_the_batch_bytes(
     assert len(got) == 16000
     assert len(joined) > 2
     assert all(n == 1 or size <= rosbag_module._BATCH_BYTES for n, size in joined), joined
+
+
+def test_a_flaw_of_the_page_reader_costs_speed_not_rows(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Any numpy error in the page reader (a bug, not damage) hands over to sqlite3 at the next row."""
+    from sonarlab.io import sqlitefile
+
+    pings = [sonar_batch(40, 1000, seed=s) for s in range(3)]
+    folder = write("ros2-sqlite3", tmp_path / "bag", pings)
+    real = sqlitefile.SqliteFile._rows
+    calls = []
+
+    def flawed(self: Any, *args: Any) -> Any:
+        calls.append(1)
+        if len(calls) == 2:
+            raise IndexError("index 4096 is out of bounds for axis 0 with size 4096")
+        return real(self, *args)
+
+    monkeypatch.setattr(sqlitefile.SqliteFile, "_rows", flawed)
+    log = Rosbag2Log(folder, batch_messages=5)
+    got = read_pings(log)
+    written = sl.PingBatch.concat(pings)
+    np.testing.assert_array_equal(got.t_ns, written.t_ns)
+    np.testing.assert_array_equal(got.intensities, written.intensities)
+    assert log.problems == ()
+    assert len(calls) >= 2

@@ -1960,7 +1960,9 @@ class Rosbag2Log(_BagLog):
                     if b.ids.size:
                         next_id = int(b.ids[-1]) + 1
                         yield _RowBlock(b.buf, b.starts, b.ends, b.t_log, b.ids)
-            except (PageFormatError, OSError):
+            except (PageFormatError, OSError, IndexError, ValueError, OverflowError):
+                # PageFormatError: what the page reader does not expect; the numpy errors are a
+                # safety net, so that a flaw of the fast path costs speed, never the user's rows
                 if next_id > 2**63 - 1:
                     return  # the last row read had the largest id there is: none can follow
             else:

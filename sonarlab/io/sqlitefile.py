@@ -347,7 +347,8 @@ class SqliteFile:
         payload, n1 = _varints(buf, cells)
         rowid, n2 = _varints(buf, cells + n1)
         start = cells + n1 + n2
-        if (n1 == 0).any() or (payload < 0).any() or (start > end_page).any():
+        # SQLite keeps payload sizes as 32-bit values; a larger one is damage
+        if (n1 == 0).any() or (payload < 0).any() or (payload >= 2**31).any() or (start > end_page).any():
             raise PageFormatError("a malformed cell")
         if rowid.size > 1 and (np.diff(rowid) <= 0).any():
             raise PageFormatError("row ids out of order in a leaf page")
