@@ -846,6 +846,10 @@ class _Assembler:
                     yield from self._emit(self._n - 1, "log")
                 break
             if self._done - self._start >= self._lookahead:
+                if self._done == self._n and not final:
+                    # The stream may end with these pings, and then they settle as the end of
+                    # one batch does: decide when more pings come or the stream ends.
+                    break
                 # Rule 9: nothing settled within the look-ahead; cut here.
                 yield from self._emit(self._done - 1, "log")
                 self._start_reason = "log"

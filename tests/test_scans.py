@@ -896,3 +896,37 @@ def test_sector_boundaries_do_not_depend_on_the_mounting(offset_rad: float, sign
         (s.t_start_ns, s.t_end_ns, s.n_pings, s.complete, s.start_reason, s.end_reason) for s in moved
     ] == [(s.t_start_ns, s.t_end_ns, s.n_pings, s.complete, s.start_reason, s.end_reason) for s in base]
     assert [s.direction for s in moved] == [sign * s.direction for s in base]
+
+
+def test_a_lookahead_cut_waits_to_know_whether_the_stream_ends() -> None:
+    """Look-ahead exhausted exactly at the last ping of a batch, with a gap pending behind a
+    settings change: streamed one ping at a time, the scans are those of the one batch (the gap
+    ends a scan; the look-ahead does not swallow it)."""
+    n = np.array([4] * 7 + [6] * 6 + [4], np.int32)
+    t = T0 + np.arange(14, dtype=np.int64) * 50_000_000
+    t[13] += 3_000_000_000
+    inten = np.full((14, 6), np.nan, np.float32)
+    for i in range(14):
+        inten[i, : n[i]] = np.arange(n[i]) + 10 * i
+    pings = PingBatch(
+        t_ns=t,
+        raw_angle=np.full(14, 49.3),
+        angle_rad=np.full(14, 0.86),
+        range_start_m=np.zeros(14, np.float32),
+        range_step_m=np.full(14, 0.1, np.float32),
+        n_samples=n,
+        intensities=inten,
+        raw_angle_unit="deg",
+    )
+    whole = list(assemble_scans([pings], None, max_gap_ns=10**9, max_lookahead_pings=7))
+    assert [(s.n_pings, s.start_reason, s.end_reason) for s in whole] == [
+        (7, "log", "log"),
+        (6, "log", "gap"),
+        (1, "gap", "log"),
+    ]
+    for step in (1, 5):
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setattr(scans_mod, "_STEP_PINGS", step)
+            for parts in ([pings], split(pings, range(1, 14)), split(pings, [13])):
+                got = list(assemble_scans(parts, None, max_gap_ns=10**9, max_lookahead_pings=7))
+                assert_same_scans(got, whole)
