@@ -113,7 +113,7 @@ from sonarlab.io.messages import (
     normalize_type,
 )
 from sonarlab.io.rosmsg import Packed
-from sonarlab.io.sqlitefile import PageFormatError, SqliteFile
+from sonarlab.io.sqlitefile import MessageBlock, PageFormatError, SqliteFile
 from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, ProblemKind, TimeSource, TopicInfo
 
 __all__ = [
@@ -1377,19 +1377,8 @@ class _Database(sqlite3.Connection):
             self.scratch = None
 
 
-@dataclass(frozen=True, slots=True)
-class _RowBlock:
-    """Rows of a ROS2 sqlite3 bag: row ``i``'s data is ``buf[starts[i]:ends[i]]``; log times, row ids."""
-
-    buf: npt.NDArray[np.uint8]
-    starts: npt.NDArray[np.int64]
-    ends: npt.NDArray[np.int64]
-    t_log: npt.NDArray[np.int64]
-    ids: npt.NDArray[np.int64]
-
-
 def _sqlite_batch(
-    blocks: list[_RowBlock], db: Path
+    blocks: list[MessageBlock], db: Path
 ) -> tuple[Packed, npt.NDArray[np.int64], Callable[[int], tuple[str, int | None]]]:
     """Messages (in place in one buffer), log times and a locator of rows of blocks."""
     if len(blocks) == 1:
@@ -1915,7 +1904,7 @@ class Rosbag2Log(_BagLog):
                 continue
             reported = len(self._problems)
             try:
-                pending: list[_RowBlock] = []
+                pending: list[MessageBlock] = []
                 n_pending = size = 0
                 for block in self._blocks(con, db, tid):
                     if pending and size + block.buf.size > _BATCH_BYTES:
@@ -1945,7 +1934,7 @@ class Rosbag2Log(_BagLog):
                     topic=self._topic_name,
                 )
 
-    def _blocks(self, con: sqlite3.Connection, db: Path, tid: int) -> Iterator[_RowBlock]:
+    def _blocks(self, con: sqlite3.Connection, db: Path, tid: int) -> Iterator[MessageBlock]:
         """The topic's rows of one storage file: from its pages, then through ``sqlite3``.
 
         ``sqlite3`` takes over from the first row the page reader does not expect (and reports
@@ -1959,7 +1948,7 @@ class Rosbag2Log(_BagLog):
                 for b in file.messages(root, tid, self.batch_messages, fixed_stride=True):
                     if b.ids.size:
                         next_id = int(b.ids[-1]) + 1
-                        yield _RowBlock(b.buf, b.starts, b.ends, b.t_log, b.ids)
+                        yield b
             except (PageFormatError, OSError, IndexError, ValueError, OverflowError):
                 # PageFormatError: what the page reader does not expect; the numpy errors are a
                 # safety net, so that a flaw of the fast path costs speed, never the user's rows
@@ -1970,7 +1959,7 @@ class Rosbag2Log(_BagLog):
         for rows in self._rows(con, db, tid, next_id):
             yield self._row_block(rows, db)
 
-    def _row_block(self, rows: list[Any], db: Path) -> _RowBlock:
+    def _row_block(self, rows: list[Any], db: Path) -> MessageBlock:
         """One fetch of rows, their blobs joined; malformed rows become problems.
 
         Joining at once lets the rows go while they are still in the cache, and the decoder
@@ -1987,10 +1976,11 @@ class Rosbag2Log(_BagLog):
             good = self._good_rows(rows, db)
             ids, stamps, raw = zip(*good, strict=True) if good else ((), (), ())
             t_log = np.array(stamps, dtype=np.int64)
-        ends = np.cumsum(np.fromiter(map(len, raw), dtype=np.int64, count=len(raw)))
-        starts = ends - np.diff(ends, prepend=0)
+        lengths = np.fromiter(map(len, raw), dtype=np.int64, count=len(raw))
+        ends = np.cumsum(lengths)
+        starts = ends - lengths
         buf = np.frombuffer(b"".join(raw), dtype=np.uint8)
-        return _RowBlock(buf, starts, ends, t_log, np.array(ids, dtype=np.int64))
+        return MessageBlock(buf, starts, ends, t_log, np.array(ids, dtype=np.int64))
 
     def _good_rows(self, rows: list[Any], db: Path) -> list[Any]:
         good = []

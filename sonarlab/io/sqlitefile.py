@@ -53,7 +53,11 @@ class PageFormatError(Exception):
 
 @dataclass(frozen=True, slots=True)
 class MessageBlock:
-    """Rows of one topic from a block of leaf pages: ``data`` of row ``i`` is ``buf[starts[i]:ends[i]]``."""
+    """Rows of one topic of a ``messages`` table: row ``i``'s data is ``buf[starts[i]:ends[i]]``.
+
+    The page reader yields them a block of leaf pages at a time; ``Rosbag2Log`` makes them of
+    the rows it fetches through ``sqlite3`` too.
+    """
 
     buf: npt.NDArray[np.uint8]
     starts: npt.NDArray[np.int64]
