@@ -108,6 +108,19 @@ def _fielddefs(typestore: Any, name: str) -> list[tuple[str, Any]]:
         raise Unsupported(msg) from None
 
 
+def _strided_field(
+    buf: npt.NDArray[np.uint8], at: int, n: int, step: int, dt: np.dtype[Any]
+) -> npt.NDArray[Any]:
+    """``n`` values of ``dt`` from byte ``at`` of ``buf``, ``step`` bytes apart, as an array of their own.
+
+    A 1-D view of the field itself: numpy copies it element by element, several times faster
+    than an ``(n, size)`` block of bytes row by row. ``buf`` is contiguous (``decode_columns``
+    and :class:`Packed` see to it).
+    """
+    view: npt.NDArray[Any] = np.ndarray(shape=(n,), dtype=dt, buffer=buf, offset=at, strides=(step,))
+    return view.copy()
+
+
 class _Walker:
     """One pass over the fields of a message type for a batch of messages."""
 
@@ -160,17 +173,7 @@ class _Walker:
                 and int(pos[-1]) == int(pos[0]) + (n - 1) * step
                 and bool((np.diff(pos) == step).all())
             ):
-                if self.buf.flags.c_contiguous:
-                    # A 1-D view of the field itself: numpy copies it element by element, several
-                    # times faster than an (n, size) block of bytes row by row.
-                    field = np.ndarray(
-                        shape=(n,), dtype=dt, buffer=self.buf, offset=int(pos[0]), strides=(step,)
-                    )
-                    return field.copy()
-                view = np.lib.stride_tricks.as_strided(
-                    self.buf[int(pos[0]) :], shape=(n, size), strides=(step, 1), writeable=False
-                )
-                return np.ascontiguousarray(view).view(dt).reshape(n)
+                return _strided_field(self.buf, int(pos[0]), n, step, dt)
         safe = np.where(self.bad, 0, pos)
         idx = safe[:, None] + np.arange(size)
         raw = self.buf[idx]
@@ -370,16 +373,7 @@ class _UniformWalker(_Walker):
             raise _NotUniform
 
     def _field(self, offset: int, dtype: str) -> npt.NDArray[Any]:
-        dt = np.dtype("<" + dtype)
-        at = self.first + offset
-        if self.buf.flags.c_contiguous:
-            view = np.ndarray(shape=(self.n,), dtype=dt, buffer=self.buf, offset=at, strides=(self.step,))
-            return view.copy()
-        raw = np.lib.stride_tricks.as_strided(
-            self.buf[at:], shape=(self.n, dt.itemsize), strides=(self.step, 1), writeable=False
-        )
-        # a copy even where the view is contiguous (messages of this one field back to back)
-        return raw.copy().view(dt).reshape(self.n)
+        return _strided_field(self.buf, self.first + offset, self.n, self.step, np.dtype("<" + dtype))
 
     def _primitive(self, path: str, dtype: str) -> None:
         size = np.dtype(dtype).itemsize
