@@ -12,10 +12,10 @@ import hashlib
 import math
 import warnings
 from abc import ABC, abstractmethod
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, ClassVar, Self
+from typing import TYPE_CHECKING, ClassVar, Self, TypeVar
 
 import numpy as np
 
@@ -30,6 +30,7 @@ from sonarlab.types import (
     PingBatch,
     Problem,
     ProblemKind,
+    ProfileBatch,
     TimeSource,
     TopicInfo,
 )
@@ -136,21 +137,7 @@ class Log(ABC):
             LogFormatError: the file is malformed where nothing can be salvaged.
         """
         self._problems = []
-        for batch in self._read():
-            if start_ns is None and stop_ns is None:
-                if len(batch):
-                    yield batch
-                continue
-            keep = np.ones(len(batch), dtype=bool)
-            if start_ns is not None:
-                keep &= batch.t_ns >= start_ns
-            if stop_ns is not None:
-                keep &= batch.t_ns < stop_ns
-            if keep.all():
-                if len(batch):
-                    yield batch
-            elif keep.any():
-                yield batch.take(keep)
+        yield from in_window(self._read(), start_ns, stop_ns)
 
     def _apply_stored(self, stored: Mapping[str, str]) -> None:
         """Take the mounting and speed of sound that a log written by sonarlab records.
@@ -267,6 +254,32 @@ class Log(ABC):
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.format} {str(self.path)!r}>"
+
+
+_Batch = TypeVar("_Batch", PingBatch, ProfileBatch)
+
+
+def in_window(batches: Iterable[_Batch], start_ns: int | None, stop_ns: int | None) -> Iterator[_Batch]:
+    """The pings of ``batches`` in ``[start_ns, stop_ns)`` (None: unbounded on that side).
+
+    A batch wholly inside is passed on as it is, one partly inside as the pings inside it, and
+    one with no ping inside (or empty) is left out.
+    """
+    for batch in batches:
+        if start_ns is None and stop_ns is None:
+            if len(batch):
+                yield batch
+            continue
+        keep = np.ones(len(batch), dtype=bool)
+        if start_ns is not None:
+            keep &= batch.t_ns >= start_ns
+        if stop_ns is not None:
+            keep &= batch.t_ns < stop_ns
+        if keep.all():
+            if len(batch):
+                yield batch
+        elif keep.any():
+            yield batch.take(keep)
 
 
 def ping_frame(batch: PingBatch, *, samples: bool) -> pd.DataFrame:

@@ -80,7 +80,7 @@ from tqdm import tqdm
 
 from sonarlab._version import __version__
 from sonarlab.errors import ConfigError, DataWarning, LogFormatError, SonarlabError, UnsupportedMessageError
-from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log
+from sonarlab.io.base import DEFAULT_SPEED_OF_SOUND, Log, in_window
 from sonarlab.io.extra import Extra, check_topics, dumps
 from sonarlab.io.messages import (
     Adapter,
@@ -1158,21 +1158,7 @@ class McapLog(Log):
         conversion that a :class:`PingBatch` needs.
         """
         self._problems = []
-        for batch in self._batches(MessageDecoder.decode_profiles):
-            if not len(batch):
-                continue
-            if start_ns is None and stop_ns is None:
-                yield batch
-                continue
-            keep = np.ones(len(batch), dtype=bool)
-            if start_ns is not None:
-                keep &= batch.t_ns >= start_ns
-            if stop_ns is not None:
-                keep &= batch.t_ns < stop_ns
-            if keep.all():
-                yield batch
-            elif keep.any():
-                yield batch.take(keep)
+        yield from in_window(self._batches(MessageDecoder.decode_profiles), start_ns, stop_ns)
 
     def _batches(
         self, decode: Callable[[MessageDecoder, Packed, npt.NDArray[np.int64]], tuple[_B, dict[int, str]]]
