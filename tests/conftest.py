@@ -1,7 +1,8 @@
 from __future__ import annotations
 
+import functools
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pytest
@@ -54,6 +55,25 @@ def read_pings(log: Log, start_ns: int | None = None, stop_ns: int | None = None
 @pytest.fixture
 def batch() -> PingBatch:
     return make_batch()
+
+
+class failing_on_call:  # noqa: N801 - used like a function
+    """A stand-in for a method that fails with ``error`` on its ``n``-th call, else calls ``real``.
+
+    ``calls`` counts the calls so far.
+    """
+
+    def __init__(self, real: Any, n: int, error: Exception) -> None:
+        self.real, self.n, self.error, self.calls = real, n, error, 0
+
+    def __get__(self, obj: object, owner: type | None = None) -> Any:
+        return functools.partial(self, obj) if obj is not None else self
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Any:
+        self.calls += 1
+        if self.calls == self.n:
+            raise self.error
+        return self.real(*args, **kwargs)
 
 
 def run_cli(*args: str, ok: bool = True) -> str:

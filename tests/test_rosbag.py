@@ -32,7 +32,7 @@ from sonarlab.io.rosbag import (
     write_rosbag1,
     write_rosbag2,
 )
-from tests.conftest import ROOT, make_batch, read_pings
+from tests.conftest import ROOT, failing_on_call, make_batch, read_pings
 
 FIXTURES = ROOT / "data_fixtures"
 GOLDEN: dict[str, dict[str, Any]] = json.loads((FIXTURES / "rosbag-golden.json").read_text())
@@ -1356,15 +1356,9 @@ def test_a_flaw_of_the_page_reader_costs_speed_not_rows(
 
     pings = [sonar_batch(40, 1000, seed=s) for s in range(3)]
     folder = write("ros2-sqlite3", tmp_path / "bag", pings)
-    real = sqlitefile.SqliteFile._rows
-    calls = []
-
-    def flawed(self: Any, *args: Any) -> Any:
-        calls.append(1)
-        if len(calls) == 2:
-            raise IndexError("index 4096 is out of bounds for axis 0 with size 4096")
-        return real(self, *args)
-
+    flawed = failing_on_call(
+        sqlitefile.SqliteFile._rows, 2, IndexError("index 4096 is out of bounds for axis 0 with size 4096")
+    )
     monkeypatch.setattr(sqlitefile.SqliteFile, "_rows", flawed)
     log = Rosbag2Log(folder, batch_messages=5)
     got = read_pings(log)
@@ -1372,4 +1366,4 @@ def test_a_flaw_of_the_page_reader_costs_speed_not_rows(
     np.testing.assert_array_equal(got.t_ns, written.t_ns)
     np.testing.assert_array_equal(got.intensities, written.intensities)
     assert log.problems == ()
-    assert len(calls) >= 2
+    assert flawed.calls >= 2

@@ -12,7 +12,6 @@ import random
 import sqlite3
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
@@ -20,6 +19,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from sonarlab.io.sqlitefile import PageFormatError, SqliteFile, _integers, _varints
+from tests.conftest import failing_on_call
 
 SCHEMA = (
     "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, "
@@ -80,6 +80,16 @@ def make_db(
     (root,) = con.execute("SELECT rootpage FROM sqlite_master WHERE name = 'messages'").fetchone()
     con.close()
     return int(root)
+
+
+def one_value(path: Path, query: str) -> int:
+    """The one integer an SQL query over ``path`` gives."""
+    con = sqlite3.connect(path)
+    try:
+        (value,) = con.execute(query).fetchone()
+    finally:
+        con.close()
+    return int(value)
 
 
 def by_sqlite(path: Path, topic: int) -> list[Row]:
@@ -230,12 +240,9 @@ def test_a_deep_tree_of_tiny_pages_reads_as_sqlite_does(
     root = make_db(
         db, rows, page_size=512, auto_vacuum=auto_vacuum, delete=delete, reserved=reserved, shuffle=rng
     )
-    con = sqlite3.connect(db)
-    (interior,) = con.execute(
-        "SELECT count(*) FROM dbstat WHERE name = 'messages' AND pagetype = 'internal'"
-    ).fetchone()
-    con.close()
-    assert interior >= 10
+    assert (
+        one_value(db, "SELECT count(*) FROM dbstat WHERE name = 'messages' AND pagetype = 'internal'") >= 10
+    )
     for topic in (1, 2, 3):
         got = by_pages(db, root, topic, batch=rng.choice([1, 50, 4096]), fixed_stride=rng.random() < 0.5)
         assert got == by_sqlite(db, topic)
@@ -498,11 +505,7 @@ def test_blocks_of_large_messages_packed_in_their_pages_stay_bounded(tmp_path: P
     db = tmp_path / "large.db3"
     rng = random.Random(2)
     root = make_db(db, [(None, 1, 5 + k % 100, rng.randbytes(length)) for k in range(120)], index=False)
-    con = sqlite3.connect(db)
-    (per_page,) = con.execute(
-        "SELECT max(ncell) FROM dbstat WHERE name = 'messages' AND pagetype = 'leaf'"
-    ).fetchone()
-    con.close()
+    per_page = one_value(db, "SELECT max(ncell) FROM dbstat WHERE name = 'messages' AND pagetype = 'leaf'")
     assert per_page >= 7
     got = []
     for b in SqliteFile(db).messages(root, 1, 4096, fixed_stride=True):
@@ -535,16 +538,11 @@ def test_the_read_ahead_thread_keeps_order_and_ends_with_the_reader(
     assert isinstance(reader, types.GeneratorType)
     reader.close()
     assert not alive()
-    real = SqliteFile._rows
-    calls = []
-
-    def fails_third(self: SqliteFile, *args: Any) -> Any:
-        calls.append(1)
-        if len(calls) == 3:
-            raise PageFormatError("damage in the third block")
-        return real(self, *args)
-
-    monkeypatch.setattr(SqliteFile, "_rows", fails_third)
+    monkeypatch.setattr(
+        SqliteFile,
+        "_rows",
+        failing_on_call(SqliteFile._rows, 3, PageFormatError("damage in the third block")),
+    )
     reader = SqliteFile(db).messages(root, 1, 100)
     assert [next(reader).ids.tolist(), next(reader).ids.tolist()] == whole[:2]
     with pytest.raises(PageFormatError, match="third"):
