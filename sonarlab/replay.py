@@ -28,7 +28,6 @@ from sonarlab.criterion import (
 from sonarlab.errors import ConfigError
 from sonarlab.features import FeatureSpec, profile_features
 from sonarlab.io.base import Log
-from sonarlab.io.mcap import McapLog
 from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, Quantizer, QuantizerKind
 from sonarlab.scans import ScanSpan, assemble_scans, scan_spans
 from sonarlab.types import ProfileBatch, Scan
@@ -208,17 +207,6 @@ class _PingStore:
         return angles[at], symbols[at]
 
 
-def _profiles(log: Log, start_ns: int | None, stop_ns: int | None) -> Iterator[ProfileBatch]:
-    """The log's pings as profile batches.
-
-    Straight from an MCAP reader, which then skips the float32 conversion of integer samples
-    (the features come out the same, bit for bit).
-    """
-    if isinstance(log, McapLog):
-        return log.profile_batches(start_ns, stop_ns)
-    return (ProfileBatch.of(batch) for batch in log.pings(start_ns, stop_ns))
-
-
 def _half_counts(
     spans: list[ScanSpan], store: _PingStore, opts: CriterionOptions, n_symbols: int
 ) -> tuple[IntArray, IntArray]:
@@ -290,7 +278,7 @@ def replay(
             digest = pool.submit(log.sha256)
             pool.shutdown(wait=False)
             store = _PingStore(model)
-            spans = scan_spans(store.tag(_profiles(log, start_ns, stop_ns)), half_angle_rad)
+            spans = scan_spans(store.tag(log.profile_batches(start_ns, stop_ns)), half_angle_rad)
             current = model  # with adaptation, p1 as the scans so far have left it
             for chunk in _chunks(spans, _CHUNK_SCANS, _CHUNK_PINGS):
                 c_pos, c_neg = _half_counts(chunk, store, opts, model.n_symbols)

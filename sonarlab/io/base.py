@@ -139,6 +139,20 @@ class Log(ABC):
         self._problems = []
         yield from in_window(self._read(), start_ns, stop_ns)
 
+    def profile_batches(
+        self, start_ns: int | None = None, stop_ns: int | None = None
+    ) -> Iterator[ProfileBatch]:
+        """Internal, replay's path: the batches of :meth:`pings` as :class:`~sonarlab.types.ProfileBatch`.
+
+        Here views of each batch's columns; a reader that can hand over the samples in their
+        logged integer type, sparing their float32 conversion, overrides it
+        (:meth:`sonarlab.io.mcap.McapLog.profile_batches`).
+
+        Raises:
+            LogFormatError: as :meth:`pings`.
+        """
+        return (ProfileBatch.of(batch) for batch in self.pings(start_ns, stop_ns))
+
     def _apply_stored(self, stored: Mapping[str, str]) -> None:
         """Take the mounting and speed of sound that a log written by sonarlab records.
 
