@@ -7,6 +7,7 @@ import shlex
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 import pytest
 
 import sonarlab as sl
@@ -50,6 +51,15 @@ def stamp(ts: Any, sec: int, nsec: int, dialect: str) -> Any:
     return t["std_msgs/msg/Header"](**head)
 
 
+def serialize(msgs: list[Any], msgtype: str, ts: Any, encoding: Encoding) -> list[bytes]:
+    ser = ts.serialize_cdr if encoding == "cdr" else ts.serialize_ros1
+    return [bytes(ser(m, msgtype)) for m in msgs]
+
+
+def log_times(n: int) -> npt.NDArray[np.int64]:
+    return np.arange(n, dtype=np.int64) + 10**18
+
+
 def decode(
     msgs: list[Any],
     msgtype: str,
@@ -60,15 +70,14 @@ def decode(
     fast: bool = True,
     c: float = 1500.0,
 ) -> tuple[sl.PingBatch, MessageDecoder]:
-    ser = ts.serialize_cdr if encoding == "cdr" else ts.serialize_ros1
-    raw = [bytes(ser(m, msgtype)) for m in msgs]
+    raw = serialize(msgs, msgtype, ts, encoding)
     adapter = adapter_for(msgtype, ts, mapping)
     assert adapter is not None
     dec = MessageDecoder(
         msgtype, ts, encoding=encoding, adapter=adapter, mounting=sl.Mounting(), speed_of_sound=c
     )
     dec.fast = fast
-    batch, bad = dec.decode(raw, np.arange(len(raw), dtype=np.int64) + 10**18)
+    batch, bad = dec.decode(raw, log_times(len(raw)))
     assert not bad
     return batch, dec
 
@@ -388,8 +397,8 @@ def test_decode_profiles_keeps_the_logged_samples_of_decode(fast: bool) -> None:
         for k, n in enumerate((10, 3, 0, 10))
     ]
     want, dec = decode(msgs, "ping360_sonar_msgs/msg/SonarEcho", ts, "cdr", fast=fast)
-    raw = [bytes(ts.serialize_cdr(m, "ping360_sonar_msgs/msg/SonarEcho")) for m in msgs]
-    got, bad = dec.decode_profiles(raw, np.arange(len(raw), dtype=np.int64) + 10**18)
+    raw = serialize(msgs, "ping360_sonar_msgs/msg/SonarEcho", ts, "cdr")
+    got, bad = dec.decode_profiles(raw, log_times(len(raw)))
     assert not bad
     assert got.intensities.dtype == np.uint8
     for name in ("t_ns", "angle_rad", "range_start_m", "range_step_m", "n_samples"):
