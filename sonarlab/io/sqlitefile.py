@@ -189,6 +189,14 @@ class SqliteFile:
 
     # -- pages ------------------------------------------------------------------------------
 
+    def _pages(self, fd: int, first: int, last: int) -> bytes:
+        """Pages ``first`` to ``last`` (1-based, inclusive) as read from the file."""
+        size = (last - first + 1) * self.page_size
+        data = os.pread(fd, size, (first - 1) * self.page_size)
+        if len(data) != size:
+            raise PageFormatError("the file is shorter than it was")
+        return data
+
     def _read_pages(
         self, fd: int, pages: npt.NDArray[np.int64]
     ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.int64]]:
@@ -203,9 +211,7 @@ class SqliteFile:
             raise PageFormatError("a page number outside the file")
         lo, hi = int(pages.min()), int(pages.max())
         if hi - lo + 1 <= 2 * pages.size + 16:
-            data = os.pread(fd, (hi - lo + 1) * ps, (lo - 1) * ps)
-            if len(data) != (hi - lo + 1) * ps:
-                raise PageFormatError("the file is shorter than it was")
+            data = self._pages(fd, lo, hi)
             return np.frombuffer(data, dtype=np.uint8), (pages - lo) * ps
         order = np.unique(pages)
         breaks = np.flatnonzero(np.diff(order) > 8) + 1
@@ -214,9 +220,7 @@ class SqliteFile:
         at = 0
         for run in np.split(order, breaks):
             first, last = int(run[0]), int(run[-1])
-            data = os.pread(fd, (last - first + 1) * ps, (first - 1) * ps)
-            if len(data) != (last - first + 1) * ps:
-                raise PageFormatError("the file is shorter than it was")
+            data = self._pages(fd, first, last)
             offsets[np.searchsorted(order, run)] = at + (run - first) * ps
             parts.append(data)
             at += len(data)
@@ -529,9 +533,7 @@ class SqliteFile:
         while need > 0:
             if not 2 <= page <= self.n_pages or hops > self.n_pages:
                 raise PageFormatError("an overflow chain leaving the file")
-            raw = os.pread(fd, self.page_size, (page - 1) * self.page_size)
-            if len(raw) != self.page_size:
-                raise PageFormatError("the file is shorter than it was")
+            raw = self._pages(fd, page, page)
             part = raw[4 : 4 + min(need, self.usable - 4)]
             parts.append(part)
             need -= len(part)
