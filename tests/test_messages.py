@@ -407,3 +407,31 @@ def test_decode_profiles_keeps_the_logged_samples_of_decode(fast: bool) -> None:
     filled = ~np.isnan(want.intensities)
     np.testing.assert_array_equal(got.intensities[filled], want.intensities[filled])
     assert not got.intensities[~filled].any()
+
+
+@pytest.mark.parametrize(
+    ("logged", "kept"), [("uint16", np.uint16), ("uint8", np.uint8), ("int16", None), ("float32", None)]
+)
+def test_decode_profiles_keeps_only_unsigned_samples_as_logged(logged: str, kept: type | None) -> None:
+    # uint8 and uint16 stay as logged (0 past each ping's samples); other types are decode()'s
+    # float32 with NaN.
+    ts = make_typestore("ros2", {"my_sonar/msg/Samples": f"float32 angle\n{logged}[] samples\n"})
+    kind = ts.types["my_sonar/msg/Samples"]
+    msgs = [
+        kind(angle=np.float32(k), samples=(np.arange(n) * 997 % 300).astype(logged))
+        for k, n in enumerate((6, 2, 0))
+    ]
+    mapping = sl.FieldMapping(angle="angle", angle_unit="deg", intensities="samples", range_step_m=0.1)
+    want, dec = decode(msgs, "my_sonar/msg/Samples", ts, "cdr", mapping=mapping)
+    got, bad = dec.decode_profiles(serialize(msgs, "my_sonar/msg/Samples", ts, "cdr"), log_times(len(msgs)))
+    assert not bad
+    for name in ("t_ns", "angle_rad", "range_start_m", "range_step_m", "n_samples"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name), err_msg=name)
+    filled = ~np.isnan(want.intensities)
+    if kept is None:
+        assert got.intensities.dtype == np.float32
+        np.testing.assert_array_equal(got.intensities, want.intensities)
+    else:
+        assert got.intensities.dtype == kept
+        np.testing.assert_array_equal(got.intensities[filled], want.intensities[filled])
+        assert not got.intensities[~filled].any()
