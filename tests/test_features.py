@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from sonarlab import features
 from sonarlab.errors import ConfigError
 from sonarlab.features import (
     DEFAULT_FEATURES,
@@ -617,9 +618,12 @@ def test_integer_samples_give_exactly_the_float32_features(
         np.testing.assert_array_equal(profile_features(replace(profile, intensities=layout), spec), want)
 
 
-def test_integer_samples_over_several_chunks_and_a_wide_block() -> None:
+def test_integer_samples_over_several_chunks_and_a_wide_block(monkeypatch: pytest.MonkeyPatch) -> None:
+    # Chunks of about 1500 pings, so that 5000 make several (at the default 4096 they are one).
+    monkeypatch.setattr(features, "_CHUNK_PINGS", 1500)
     rng = np.random.default_rng(5)
     n, width = 5000, 1200
+    assert len(features._chunks(n)) == 3
     r = np.arange(width)
     bottom = rng.uniform(200, 900, n)[:, None]
     profile = 200 * np.exp(-(((r[None, :] - bottom) / 30) ** 2)) + rng.exponential(6, (n, width))
