@@ -1019,6 +1019,48 @@ def test_reading_ahead_in_a_thread_changes_nothing(tmp_path: Path) -> None:
     assert not [t for t in threading.enumerate() if t.name.startswith("sonarlab-mcap")]
 
 
+@settings(max_examples=40, deadline=None)
+@given(sizes=st.lists(st.sampled_from([1, 10_000, 700_000, 1_500_000, 3_000_000, 9_000_000]), max_size=40))
+def test_the_read_ahead_holds_two_units_and_up_to_4_mib_of_them(sizes: list[int]) -> None:
+    # Every unit given out in order; when each is given out, the units submitted beyond it (the
+    # worker's queue before it was taken) are at least two (or all that are left), at most 16,
+    # and hold at most 4 MiB unless they are two; and no more would fit.
+    from concurrent.futures import ThreadPoolExecutor
+
+    import sonarlab.io.mcap as mcap_mod
+
+    units = [
+        mcap_mod._Unit(offset=i, length=n, start_ns=i, end_ns=i, chunk=True) for i, n in enumerate(sizes)
+    ]
+    submitted: list[int] = []
+
+    class Counting(ThreadPoolExecutor):
+        def submit(self, fn: Any, /, *args: Any, **kwargs: Any) -> Any:
+            submitted.append(args[1].offset)
+            return super().submit(fn, *args, **kwargs)
+
+    log = open_fixture(ECHO)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(mcap_mod, "ThreadPoolExecutor", Counting)
+        mp.setattr(log, "_fetch", lambda _f, unit: unit)
+        given_out: list[object] = []
+        for i, unit in enumerate(log._fetch_all(None, units)):  # type: ignore[arg-type]
+            given_out.append(unit)
+            if len(units) < 2:
+                continue  # read in the calling thread
+            queued = units[i : len(submitted)]  # what was ahead when unit i was taken
+            n_left = len(units) - i
+            assert len(queued) >= min(2, n_left)
+            assert len(queued) <= 16
+            assert len(queued) <= 2 or sum(u.length for u in queued) <= 4 << 20
+            if len(submitted) < len(units):  # the queue was full
+                full = len(queued) == 16 or sum(u.length for u in units[i : len(submitted) + 1]) > 4 << 20
+                assert len(queued) >= 2 and full
+    assert given_out == units
+    if len(units) >= 2:
+        assert submitted == list(range(len(units)))
+
+
 def test_extra_json_channels_carry_truth_beside_the_pings(tmp_path: Path) -> None:
     from sonarlab.io.mcap import read_json_channel, write_mcap
     from tests.conftest import make_batch
