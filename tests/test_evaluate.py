@@ -564,13 +564,15 @@ def test_label_set_problems_are_found_before_the_replay(
     campaign: Campaign, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import sonarlab as sl
-    import sonarlab.cli_eval
+    import sonarlab.cli.evaluate
+    import sonarlab.cli.plot
     from sonarlab.labels import LabelStore
 
     def no_replay(*args: object, **kwargs: object) -> None:
         raise AssertionError("replayed before checking the label set")
 
-    monkeypatch.setattr(sonarlab.cli_eval, "_replay", no_replay)
+    monkeypatch.setattr(sonarlab.cli.evaluate, "replay_for", no_replay)
+    monkeypatch.setattr(sonarlab.cli.plot, "replay_for", no_replay)
     sha = sl.open_log(campaign.surveys[1]).sha256()
     store_path = tmp_path / "two-sets.db"
     with LabelStore(store_path) as store:
@@ -615,7 +617,7 @@ def test_a_log_without_labels_is_said_on_stderr(campaign: Campaign, tmp_path: Pa
 def test_plots_name_the_divergence_and_its_unit(
     campaign: Campaign, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import sonarlab.cli_eval
+    import sonarlab.cli.plot
     from sonarlab.criterion import DIVERGENCES
     from sonarlab.plot.evaluation import EPS_LABEL, EPS_UNITS, eps_label_for
 
@@ -626,7 +628,7 @@ def test_plots_name_the_divergence_and_its_unit(
         eps_label_for("x")
     saved: list[str] = []
     monkeypatch.setattr(
-        sonarlab.cli_eval, "_save", lambda fig, output: saved.append(fig.axes[0].get_ylabel())
+        sonarlab.cli.plot, "save_figure", lambda fig, output: saved.append(fig.axes[0].get_ylabel())
     )
     common = ["--labels", str(campaign.labels), "--bottom", str(campaign.model), "--half-angle", "30"]
     for command in ("eps-angle", "series"):

@@ -382,7 +382,7 @@ def test_plot_track_of_a_simulated_log(tmp_path: Path) -> None:
 
 
 def test_plot_track_takes_the_pipe_from_a_simulated_log(tmp_path: Path) -> None:
-    from sonarlab.cli_eval import _pipe_stream
+    from sonarlab.cli.plot import _pipe_stream
     from sonarlab.io import read_extra
     from sonarlab.sim import PIPE_TOPIC, simulate
 

@@ -237,7 +237,7 @@ def test_importing_the_analysis_modules_stays_cheap() -> None:
     import sys
 
     code = (
-        "import sys, sonarlab, sonarlab.evaluate, sonarlab.plot, sonarlab.report, sonarlab.cli_eval\n"
+        "import sys, sonarlab, sonarlab.evaluate, sonarlab.plot, sonarlab.report, sonarlab.cli\n"
         "print(sorted(m for m in ('matplotlib', 'jinja2', 'distributed', 'dask') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -1,10 +1,8 @@
-"""The ``sonarlab label`` commands; registered on :data:`sonarlab.cli.main` on import.
+"""The ``sonarlab label`` commands: annotate, import, export, list, history and stats of labels.
 
 Each opens the label store (``--store``, default ``./labels.db``), calls one function of
 :mod:`sonarlab.labels` and prints.
 """
-
-# ruff: noqa: D301 - click needs a real \b before unwrapped paragraphs, as in sonarlab/cli.py
 
 from __future__ import annotations
 
@@ -16,7 +14,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sonarlab.cli import _log_options, _open, _table_format_option, main
+from sonarlab.cli.options import log_options, open_from, table_format_option
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -84,7 +82,7 @@ def _log_sha(ctx: click.Context, log: str, options: dict[str, Any]) -> str:
     """The SHA-256 of LOG: a log file or folder, or a SHA-256 the store already knows."""
     if not Path(log).exists() and _SHA256.fullmatch(log):
         return log.lower()
-    return _open(ctx, Path(log), **options).sha256()
+    return open_from(ctx, Path(log), **options).sha256()
 
 
 def _table(frame: pd.DataFrame) -> str:
@@ -95,11 +93,11 @@ def _table(frame: pd.DataFrame) -> str:
 def _shown_labels(frame: pd.DataFrame) -> pd.DataFrame:
     import numpy as np  # noqa: PLC0415
 
-    from sonarlab.cli import _iso  # noqa: PLC0415
+    from sonarlab.cli.options import iso_time  # noqa: PLC0415
 
     out = frame.copy()
     columns = list(out.columns)
-    out.insert(columns.index("t_ns") + 1, "time", [_iso(int(t)) for t in frame["t_ns"]])
+    out.insert(columns.index("t_ns") + 1, "time", [iso_time(int(t)) for t in frame["t_ns"]])
     out.insert(
         list(out.columns).index("pipe_angle_rad") + 1,
         "pipe_angle_deg",
@@ -109,7 +107,7 @@ def _shown_labels(frame: pd.DataFrame) -> pd.DataFrame:
     return out.drop(columns=drop)
 
 
-@main.group()
+@click.group()
 def label() -> None:
     """Mark where the pipe is in each scan, and keep those labels in a store.
 
@@ -134,7 +132,7 @@ def label() -> None:
 @click.option("--annotator", help="Your name in the labels (default: $USER).")
 @click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
 @click.option("--start-scan", type=int, default=0, show_default=True, help="Index of the first scan shown.")
-@_log_options
+@log_options
 @click.pass_context
 def annotate_cmd(
     ctx: click.Context,
@@ -168,7 +166,7 @@ def annotate_cmd(
     from sonarlab.labels.annotate import Annotator, AnnotatorWindow  # noqa: PLC0415
     from sonarlab.scans import assemble_scans  # noqa: PLC0415
 
-    opened = _open(ctx, log, **options)
+    opened = open_from(ctx, log, **options)
     scans = list(assemble_scans(opened.pings(), None if half_angle is None else math.radians(half_angle)))
     if not scans:
         raise click.ClickException(f"{log}: the log holds no scans to annotate")
@@ -196,7 +194,7 @@ def annotate_cmd(
     "--skip-bad", is_flag=True, help="Import the good rows and list the bad ones (default: all or nothing)."
 )
 @click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
-@_log_options
+@log_options
 @click.pass_context
 def import_cmd(
     ctx: click.Context,
@@ -223,7 +221,7 @@ def import_cmd(
     """
     from sonarlab.labels.transfer import import_csv, import_json  # noqa: PLC0415
 
-    opened = None if log_path is None else _open(ctx, log_path, **options)
+    opened = None if log_path is None else open_from(ctx, log_path, **options)
     with _store(store_path, create=True) as store:
         if file.suffix.lower() == ".json":
             report = import_json(store, file, skip_bad=skip_bad)
@@ -274,8 +272,8 @@ def export_cmd(output: Path, store_path: Path) -> None:
 @click.argument("log")
 @_store_option(creates=False)
 @_label_set_option(None)
-@_table_format_option
-@_log_options
+@table_format_option
+@log_options
 @click.pass_context
 def list_cmd(
     ctx: click.Context, /, log: str, store_path: Path, label_set: str | None, fmt: str, **options: Any
@@ -306,7 +304,7 @@ def list_cmd(
 @click.option("--t-ns", "t_ns", type=int, required=True, help="A time inside the scan (ns since the epoch).")
 @_store_option(creates=False)
 @_label_set_option(None)
-@_log_options
+@log_options
 @click.pass_context
 def history_cmd(
     ctx: click.Context, /, log: str, t_ns: int, store_path: Path, label_set: str | None, **options: Any
@@ -339,7 +337,7 @@ def history_cmd(
     help="Two label sets to compare: sign agreement and RMS angle difference on the scans both label.",
 )
 @click.option("--log", "log", help="Only this log (a log file, or its SHA-256).")
-@_log_options
+@log_options
 @click.pass_context
 def stats_cmd(
     ctx: click.Context,

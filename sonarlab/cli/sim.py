@@ -1,6 +1,4 @@
-"""The ``sonarlab simulate`` command; registered on :data:`sonarlab.cli.main` on import."""
-
-# ruff: noqa: D301 - click needs a real \b before unwrapped paragraphs, as in sonarlab/cli.py
+"""``sonarlab simulate``: synthetic logs with ground truth, and the paper's closed-loop runs."""
 
 from __future__ import annotations
 
@@ -10,7 +8,6 @@ from typing import cast, get_args
 
 import click
 
-from sonarlab.cli import main
 from sonarlab.errors import ConfigError
 from sonarlab.io.writers import WriteFormat
 
@@ -27,7 +24,7 @@ def _key_values(items: tuple[str, ...]) -> dict[str, str]:
     return out
 
 
-@main.command()
+@click.command()
 @click.argument("scenario", metavar="SCENARIO")
 @click.option(
     "-o",

@@ -1,0 +1,119 @@
+"""``sonarlab report``: a campaign of logs as HTML pages."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import click
+
+from sonarlab.cli.options import (
+    bottom_option,
+    dead_band_option,
+    half_angle_option,
+    label_set_option,
+    labels_option,
+    log_options,
+    mounting_and_mapping,
+    radians_or_none,
+)
+
+
+@click.command("report")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@labels_option(True)
+@label_set_option
+@bottom_option(True)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    required=True,
+    help="Folder for index.html, the log pages and their figures.",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Logs analysed in parallel processes.",
+)
+@click.option(
+    "--scheduler",
+    metavar="tcp://HOST:PORT",
+    help="Run the per-log work on this Dask distributed scheduler instead of local processes.",
+)
+@half_angle_option
+@dead_band_option
+@click.option(
+    "--max-miss-images",
+    type=click.IntRange(min=0),
+    default=12,
+    show_default=True,
+    help="Misses per log drawn as scan images.",
+)
+@log_options
+@click.pass_context
+def report_cmd(
+    ctx: click.Context,
+    /,
+    logs: tuple[Path, ...],
+    labels_file: Path,
+    label_set: str | None,
+    model_file: Path,
+    out_dir: Path,
+    jobs: int,
+    scheduler: str | None,
+    half_angle: float | None,
+    dead_band: float,
+    max_miss_images: int,
+    **options: Any,
+) -> None:
+    """Build an HTML report over a campaign of logs: an index and one page per log.
+
+    Each page has the log's sign agreement with its interval, the agreement by pipe angle, the
+    figures, its misses as scan images and its provenance (sonarlab version, log and bottom-model
+    SHA-256, label-set snapshot, settings). The pages open from the disk, with no server. A log
+    that cannot be read is listed on the index with its error; the others are still reported,
+    and the command then exits with status 1.
+
+    \b
+    Example:
+      sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report --jobs 4
+      sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report \\
+          --scheduler tcp://10.0.0.5:8786
+    """
+    from sonarlab.report import build  # noqa: PLC0415
+
+    topic = options.pop("topic")
+    mount, mapping = mounting_and_mapping(**options)
+    index = build(
+        logs,
+        labels_path=labels_file,
+        label_set=label_set,
+        bottom_path=model_file,
+        out_dir=out_dir,
+        jobs=jobs,
+        scheduler=scheduler,
+        progress=not ctx.obj["quiet"],
+        half_angle_rad=radians_or_none(half_angle),
+        dead_band_rad=math.radians(dead_band),
+        max_miss_images=max_miss_images,
+        topic=topic,
+        mounting=mount,
+        mapping=mapping,
+    )
+    text = index.read_text(encoding="utf-8")
+    failed = text.count('<tr class="failed">')
+    click.echo(
+        f"{len(logs)} logs, {len(logs) - failed} reported" + (f", {failed} not readable" if failed else "")
+    )
+    click.echo(f"wrote {index}")
+    if failed:
+        # the report is whole, but a script running a campaign must see that logs are missing
+        click.echo(
+            f"error: {failed} of {len(logs)} logs could not be read; their errors are listed in {index}",
+            err=True,
+        )
+        ctx.exit(1)
