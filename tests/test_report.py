@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from pathlib import Path
 from typing import Literal
 
@@ -386,6 +387,28 @@ def test_the_page_gives_the_unit_of_the_models_divergence(campaign: Campaign, tm
         pages[name] = (index.parent / "survey-a.csv.html").read_text(encoding="utf-8")
     assert "median |ε|, min, max (nats)" in pages["kl"]
     assert "median |ε|, min, max (dimensionless)" in pages["hellinger"]
+
+
+def test_a_scheduler_without_dask_installed_names_the_extra(
+    campaign: Campaign, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    out = run_cli(
+        "report",
+        str(campaign.surveys[0]),
+        "--labels",
+        str(campaign.labels),
+        "--bottom",
+        str(campaign.model),
+        "--out",
+        str(tmp_path / "rep"),
+        "--scheduler",
+        "tcp://127.0.0.1:1",
+        ok=False,
+    )
+    assert "Dask's distributed package is not installed" in out
+    assert "pip install 'sonarlab[dask]'" in out
+    assert "Traceback" not in out
 
 
 def test_an_unreachable_scheduler_is_a_clear_error(campaign: Campaign, tmp_path: Path) -> None:

@@ -397,8 +397,8 @@ def _run_dask(tasks: Sequence[LogTask], scheduler: Any) -> Iterator[LogPage]:
         from distributed import Client, as_completed  # noqa: PLC0415 - only for --scheduler
     except ImportError as err:
         raise ConfigError(
-            f"a Dask scheduler was given ({scheduler!r}) but the distributed package is not installed",
-            hint="pip install distributed, or leave out --scheduler to use local processes",
+            f"a Dask scheduler was given ({scheduler!r}) but Dask's distributed package is not installed",
+            hint="pip install 'sonarlab[dask]', or leave out --scheduler to use local processes",
         ) from err
 
     own = not isinstance(scheduler, Client)
