@@ -42,6 +42,14 @@ def labels_of(labels_file: Path, log_sha256: str) -> pd.DataFrame:
         return store.labels(log_sha256)
 
 
+def labels_head(labels_file: Path) -> str:
+    """The label store's head hash: it names the exact state of its history (see `label verify`)."""
+    from sonarlab.labels import LabelStore  # noqa: PLC0415
+
+    with LabelStore(labels_file, read_only=True) as store:
+        return store.head_sha256()
+
+
 def checked_labels(labels_file: Path, log: Path, log_sha256: str, label_set: str | None) -> pd.DataFrame:
     """The log's labels, with the label set checked before the (long) replay.
 

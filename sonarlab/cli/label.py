@@ -1,4 +1,4 @@
-"""The ``sonarlab label`` commands: annotate, import, export, list, history and stats of labels.
+"""The ``sonarlab label`` commands: annotate, import, export, list, history, stats and verify.
 
 Each opens the label store (``--store``, default ``./labels.db``), calls one function of
 :mod:`sonarlab.labels` and prints.
@@ -122,6 +122,7 @@ def label() -> None:
       sonarlab label list dive.mcap
       sonarlab label stats --compare first-pass second-pass
       sonarlab label export -o labels.json
+      sonarlab label verify --store labels.db
     """
 
 
@@ -266,6 +267,36 @@ def export_cmd(output: Path, store_path: Path) -> None:
     with _store(store_path) as store:
         n = store.export_json(output) if suffix == ".json" else store.export_csv(output)
     click.echo(f"wrote {n} revisions to {output}")
+
+
+@label.command("verify")
+@_store_option(creates=False)
+def verify_cmd(store_path: Path) -> None:
+    """Check that no revision of the store was rewritten or removed after it was written.
+
+    Each revision is stored with a hash of its content and of the revision it supersedes; this
+    recomputes every hash along every chain and checks that no revision is missing. It prints the
+    store's head hash (which `sonarlab evaluate --json` and `sonarlab report` record) and exits
+    with status 1, naming the first revision that does not match, when one does not.
+
+    \b
+    Example:
+      sonarlab label verify --store labels.db
+    """
+    with _store(store_path) as store:
+        found = store.verify()
+    if found.ok:
+        click.echo(
+            f"{store_path}: {found.n_revisions} revisions in {found.n_chains} chains match their hashes; "
+            f"head {found.head_sha256}"
+        )
+        return
+    more = len(found.problems) - 1
+    also = f" ({more} more revision{'s' if more > 1 else ''} do not match either)" if more else ""
+    raise click.ClickException(
+        f"{store_path}: {found.problems[0]}{also}; the history was edited outside sonarlab: restore the "
+        "store from a backup or an export (`sonarlab label export`)"
+    )
 
 
 @label.command("list")

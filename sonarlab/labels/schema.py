@@ -10,17 +10,25 @@ Version 1 holds the logs and the revisions of labels. Version 2 adds the ``reaso
 and makes the revisions append-only in the database itself (triggers refuse ``UPDATE`` and
 ``DELETE``). Version 3 adds indexes, and a table of the longest scan per log and label set
 (kept by a trigger), so that finding a scan's chain does not read every revision of the log.
+Version 4 makes the history tamper-evident: each revision stores ``revision_sha256``, a hash of
+its content and of the hash of the revision it supersedes
+(:func:`~sonarlab.labels.revision.revision_sha256`); the migration fills it for the revisions
+already stored, and a trigger refuses a new revision without one. The triggers of version 2 stop
+``UPDATE`` and ``DELETE``, but not ``INSERT OR REPLACE`` from another SQLite client; a revision
+rewritten that way no longer matches its hash, which ``sonarlab label verify`` finds.
 """
 
 from __future__ import annotations
 
 import sqlite3
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Final
 
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
+from sonarlab.labels.revision import revision_sha256
 
 __all__ = [
     "APPLICATION_ID",
@@ -45,11 +53,36 @@ class Migration:
         version: The schema version the step leads to (1, 2, ...).
         name: What it does, recorded in the database.
         statements: SQL statements run in order, inside the migration's transaction.
+        fill: Run after the statements, in the same transaction, for what SQL alone cannot do.
     """
 
     version: int
     name: str
     statements: tuple[str, ...]
+    fill: Callable[[sqlite3.Connection], None] | None = None
+
+
+_NO_UPDATE_TRIGGER: Final = """
+CREATE TRIGGER annotations_no_update BEFORE UPDATE ON annotations
+BEGIN
+    SELECT RAISE(ABORT, 'label revisions are append-only: add a new revision instead');
+END
+"""
+
+
+def _fill_revision_hashes(conn: sqlite3.Connection) -> None:
+    """Hash the revisions already stored, oldest first (a revision's hash needs its parent's)."""
+    conn.execute("DROP TRIGGER annotations_no_update")
+    hashes: dict[int, str] = {}
+    cursor = conn.execute("SELECT * FROM annotations ORDER BY id")
+    names = [d[0] for d in cursor.description]
+    for values in cursor.fetchall():
+        row = dict(zip(names, values, strict=True))
+        parent = row["supersedes"]
+        sha = revision_sha256(row, None if parent is None else hashes.get(int(parent)))
+        hashes[int(row["id"])] = sha
+        conn.execute("UPDATE annotations SET revision_sha256 = ? WHERE id = ?", (sha, row["id"]))
+    conn.execute(_NO_UPDATE_TRIGGER)
 
 
 MIGRATIONS: Final[tuple[Migration, ...]] = (
@@ -145,6 +178,21 @@ MIGRATIONS: Final[tuple[Migration, ...]] = (
             END
             """,
         ),
+    ),
+    Migration(
+        4,
+        "revision hashes: tamper-evident history",
+        (
+            "ALTER TABLE annotations ADD COLUMN revision_sha256 TEXT",
+            """
+            CREATE TRIGGER annotations_hashed BEFORE INSERT ON annotations
+            WHEN NEW.revision_sha256 IS NULL OR length(NEW.revision_sha256) != 64
+            BEGIN
+                SELECT RAISE(ABORT, 'a label revision needs its revision_sha256: write it with sonarlab');
+            END
+            """,
+        ),
+        _fill_revision_hashes,
     ),
 )
 
@@ -250,6 +298,8 @@ def migrate(conn: sqlite3.Connection, path: str, *, upto: int = SCHEMA_VERSION) 
                 if current < step.version <= upto:
                     for statement in step.statements:
                         conn.execute(statement)
+                    if step.fill is not None:
+                        step.fill(conn)
                     conn.execute(
                         "INSERT INTO schema_migrations (version, name, applied_at, sonarlab_version) "
                         "VALUES (?, ?, ?, ?)",

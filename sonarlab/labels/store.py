@@ -27,22 +27,39 @@ from __future__ import annotations
 
 import errno
 import math
-import operator
 import os
-import re
 import sqlite3
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any, Final, Literal, Self, SupportsIndex, get_args
+from typing import TYPE_CHECKING, Any, Final, Self
 
 import numpy as np
 
-from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
+from sonarlab.labels.revision import (
+    HISTORY_COLUMNS,
+    KINDS,
+    LABEL_COLUMNS,
+    REVISION_FIELDS,
+    SECTOR_SLACK_RAD,
+    SIDES,
+    SOURCES,
+    Kind,
+    Revision,
+    Side,
+    Source,
+    check_revision,
+    clean_text,
+    default_annotator,
+    head_sha256,
+    is_missing,
+    revision_sha256,
+    side_of,
+)
 from sonarlab.labels.schema import check_readable, migrate, now_iso
 
 if TYPE_CHECKING:
@@ -63,271 +80,16 @@ __all__ = [
     "Revision",
     "Side",
     "Source",
+    "Verification",
     "default_annotator",
 ]
 
-Kind = Literal["pipe_angle", "side_only", "absent", "unusable"]
-"""What a label says: the pipe centre's angle, only its side, no pipe in view, or a bad scan."""
-Side = Literal["left", "right", "center"]
-"""Side of the sonar axis the pipe is on: left = port (negative angles), right = starboard."""
-Source = Literal["manual", "import", "simulator", "model"]
-"""Where a label came from."""
-
-KINDS: Final[tuple[Kind, ...]] = get_args(Kind)
-SIDES: Final[tuple[Side, ...]] = get_args(Side)
-SOURCES: Final[tuple[Source, ...]] = get_args(Source)
-
-LABEL_COLUMNS: Final = (
-    "revision",
-    "log_sha256",
-    "t_ns",
-    "scan_index",
-    "t_start_ns",
-    "t_end_ns",
-    "kind",
-    "pipe_angle_rad",
-    "side",
-    "confidence",
-    "annotator",
-    "label_set",
-    "source",
-    "created_at",
-    "note",
-    "reason",
-)
-"""Columns of :meth:`LabelStore.labels`, in order."""
-
-HISTORY_COLUMNS: Final = (
-    "revision",
-    "supersedes",
-    "retracted",
-    *LABEL_COLUMNS[1:],
-    "tool",
-    "tool_version",
-)
-"""Columns of :meth:`LabelStore.history`, in order."""
-
-_SHA256 = re.compile(r"[0-9a-f]{64}")
 _INT_COLUMNS: Final = ("t_ns", "scan_index", "t_start_ns", "t_end_ns", "supersedes")
 _FLOAT_COLUMNS: Final = ("pipe_angle_rad", "confidence")
-_ANGLE_LIMIT: Final = math.pi + 1e-9
-SECTOR_SLACK_RAD: Final = math.radians(1.0)
-"""How far beyond the angles of a scan's pings a marked pipe angle may lie (an annotator's click,
-an imported row)."""
-_EXACT_FLOAT_INT: Final = 2**53
-"""Integers up to this size survive a float64 exactly; times in ns since 1970 do not."""
-
-
-def default_annotator() -> str:
-    """The annotator name used when none is given: ``$USER`` (or ``$USERNAME``), else ``unknown``."""
-    return os.environ.get("USER") or os.environ.get("USERNAME") or "unknown"
-
-
-def side_of(angle_rad: float) -> Side:
-    """The side of the sonar axis of an angle: > 0 right (starboard), < 0 left, 0 center."""
-    if angle_rad > 0:
-        return "right"
-    if angle_rad < 0:
-        return "left"
-    return "center"
-
-
-@dataclass(frozen=True, slots=True)
-class Revision:
-    """One revision of a label, checked and normalized, as it is stored.
-
-    Attributes mirror the ``annotations`` table; ``kind`` is None for a retraction.
-    """
-
-    log_sha256: str
-    label_set: str
-    t_ns: int
-    kind: Kind | None
-    pipe_angle_rad: float | None
-    side: Side | None
-    confidence: float | None
-    annotator: str
-    source: Source
-    note: str | None
-    reason: str | None
-    scan_index: int | None = None
-    t_start_ns: int | None = None
-    t_end_ns: int | None = None
-    retracted: bool = False
-    created_at: str | None = None
-    tool: str = "sonarlab"
-    tool_version: str = __version__
-
-
-def _text(name: str, value: object, *, required: bool) -> str | None:
-    if _missing(value) or (isinstance(value, float) and math.isnan(value)):
-        if required:
-            raise LabelStoreError(f"{name} is required")
-        return None
-    if not isinstance(value, str):
-        raise LabelStoreError(f"{name} must be text, got {value!r}")
-    if "\x00" in value:
-        raise LabelStoreError(f"{name} must not hold NUL characters, got {value!r}")
-    value = value.strip()
-    if not value:
-        if required:
-            raise LabelStoreError(f"{name} must not be empty")
-        return None
-    return value
-
-
-def _missing(value: object) -> bool:
-    """None, or pandas' missing markers (values taken from a DataFrame)."""
-    return value is None or type(value).__name__ in ("NAType", "NaTType")
-
-
-def _integer(name: str, value: object) -> int | None:
-    if _missing(value):
-        return None
-    if isinstance(value, float | np.floating):
-        number = float(value)
-        # An integer that went through a float column is taken while it is still exact.
-        if not (number.is_integer() and abs(number) <= _EXACT_FLOAT_INT):
-            raise LabelStoreError(f"{name} must be an integer, got {value!r}")
-        return int(number)
-    if isinstance(value, bool) or not isinstance(value, SupportsIndex):
-        raise LabelStoreError(f"{name} must be an integer, got {value!r}")
-    result = operator.index(value)
-    if not -(2**63) <= result < 2**63:
-        raise LabelStoreError(f"{name} = {result} does not fit in 64 bits")
-    return result
-
-
-def _real(name: str, value: object) -> float | None:
-    if _missing(value):
-        return None
-    try:
-        result = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError) as err:
-        raise LabelStoreError(f"{name} must be a number, got {value!r}") from err
-    if math.isnan(result):
-        return None
-    if not math.isfinite(result):
-        raise LabelStoreError(f"{name} must be finite, got {value!r}")
-    return result
-
-
-def check_revision(
-    log_sha256: object,
-    t_ns: object,
-    *,
-    kind: object = None,
-    pipe_angle_rad: object = None,
-    side: object = None,
-    annotator: object = None,
-    label_set: object = "default",
-    source: object = "manual",
-    confidence: object = None,
-    note: object = None,
-    scan_index: object = None,
-    t_start_ns: object = None,
-    t_end_ns: object = None,
-    reason: object = None,
-) -> Revision:
-    """Check and normalize what :meth:`LabelStore.add` is given.
-
-    The kind is inferred when not given: ``pipe_angle`` with an angle, ``side_only`` with a side.
-    A ``pipe_angle`` label without a side takes it from the angle's sign. Empty notes and reasons
-    are None.
-
-    Raises:
-        LabelStoreError: a value is malformed or the values contradict each other.
-    """
-    sha = _text("log_sha256", log_sha256, required=True)
-    assert sha is not None
-    sha = sha.lower()
-    if not _SHA256.fullmatch(sha):
-        raise LabelStoreError(
-            f"log_sha256 must be 64 hexadecimal digits, got {log_sha256!r}",
-            hint="use log.sha256() or the sha256 that `sonarlab info` prints",
-        )
-    t = _integer("t_ns", t_ns)
-    if t is None:
-        raise LabelStoreError("t_ns is required")
-    angle = _real("pipe_angle_rad", pipe_angle_rad)
-    side_text = _text("side", side, required=False)
-    if side_text is not None:
-        side_text = side_text.lower()
-        if side_text not in SIDES:
-            raise LabelStoreError(f"side must be one of {', '.join(SIDES)}, got {side!r}")
-    kind_text = _text("kind", kind, required=False)
-    if kind_text is None:
-        if angle is not None:
-            kind_text = "pipe_angle"
-        elif side_text is not None:
-            kind_text = "side_only"
-        else:
-            raise LabelStoreError(
-                "a label needs a kind, a pipe angle or a side",
-                hint="give pipe_angle_rad, side, or kind='absent' or 'unusable'",
-            )
-    if kind_text not in KINDS:
-        raise LabelStoreError(f"kind must be one of {', '.join(KINDS)}, got {kind!r}")
-    if kind_text == "pipe_angle":
-        if angle is None:
-            raise LabelStoreError("a pipe_angle label needs pipe_angle_rad")
-        if abs(angle) > _ANGLE_LIMIT:
-            raise LabelStoreError(
-                f"pipe_angle_rad = {angle!r} lies outside [-pi, pi]",
-                hint="give the angle in radians in the scan convention (0 = sonar axis, + = starboard)",
-            )
-        from_sign = side_of(angle)
-        if side_text is None:
-            side_text = from_sign
-        elif "center" not in (side_text, from_sign) and side_text != from_sign:
-            raise LabelStoreError(
-                f"side {side_text!r} contradicts pipe_angle_rad = {angle!r} "
-                "(positive angles are to starboard, the right)"
-            )
-    elif angle is not None:
-        raise LabelStoreError(f"a {kind_text} label takes no pipe angle, got pipe_angle_rad = {angle!r}")
-    if kind_text == "side_only" and side_text is None:
-        raise LabelStoreError("a side_only label needs a side (left, right or center)")
-    if kind_text in ("absent", "unusable") and side_text is not None:
-        raise LabelStoreError(f"an {kind_text} label takes no side, got {side_text!r}")
-    conf = _real("confidence", confidence)
-    if conf is not None and not 0.0 <= conf <= 1.0:
-        raise LabelStoreError(f"confidence must lie in [0, 1], got {confidence!r}")
-    who = _text("annotator", default_annotator() if annotator is None else annotator, required=True)
-    group = _text("label_set", label_set, required=True)
-    src = _text("source", source, required=True)
-    if src not in SOURCES:
-        raise LabelStoreError(f"source must be one of {', '.join(SOURCES)}, got {source!r}")
-    start = _integer("t_start_ns", t_start_ns)
-    end = _integer("t_end_ns", t_end_ns)
-    if (start is None) != (end is None):
-        raise LabelStoreError("give both t_start_ns and t_end_ns, or neither")
-    if start is not None and end is not None and not start <= t <= end:
-        raise LabelStoreError(f"t_ns = {t} lies outside its scan's bounds [{start}, {end}]")
-    index = _integer("scan_index", scan_index)
-    if index is not None and index < 0:
-        raise LabelStoreError(f"scan_index must not be negative, got {index}")
-    assert who is not None
-    assert group is not None
-    return Revision(
-        log_sha256=sha,
-        label_set=group,
-        t_ns=t,
-        kind=kind_text,
-        pipe_angle_rad=angle,
-        side=side_text,
-        confidence=conf,
-        annotator=who,
-        source=src,
-        note=_text("note", note, required=False),
-        reason=_text("reason", reason, required=False),
-        scan_index=index,
-        t_start_ns=start,
-        t_end_ns=end,
-    )
-
-
-_REVISION_FIELDS: Final = tuple(f.name for f in fields(Revision))
+_missing = is_missing  # the annotator imports it under this name
+_HASHED_SCHEMA: Final = 4
+"""The first schema whose revisions store their hash."""
+__all__ += ["SECTOR_SLACK_RAD", "check_revision", "side_of"]  # defined in revision.py, kept here too
 
 
 class LabelStore:
@@ -520,10 +282,10 @@ class LabelStore:
                 else sum(p.stat().st_size for p in log.path.rglob("*") if p.is_file())
             )
         with self.atomic():
-            self._upsert_log(sha, size, fmt, topic, str(Path(where).resolve()), now_iso())
+            self.record_log(sha, size, fmt, topic, str(Path(where).resolve()), now_iso())
         return sha
 
-    def _upsert_log(
+    def record_log(
         self,
         sha256: str,
         size_bytes: int | None,
@@ -532,16 +294,26 @@ class LabelStore:
         first_path: str | None,
         first_seen_at: str,
     ) -> None:
-        """Record a log's metadata, keeping the facts already recorded (call inside :meth:`atomic`)."""
-        self._conn.execute(
-            "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
-            "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (sha256) DO UPDATE SET "
-            "size_bytes = coalesce(size_bytes, excluded.size_bytes), "
-            "format = coalesce(format, excluded.format), "
-            "topic = coalesce(topic, excluded.topic), "
-            "first_path = coalesce(first_path, excluded.first_path)",
-            (sha256, size_bytes, fmt, topic, first_path, first_seen_at),
-        )
+        """Record a log's metadata, keeping the facts already recorded (restoring an exported history).
+
+        Args:
+            sha256: The log's SHA-256 (hex, lowercase).
+            size_bytes: Its size, if known.
+            fmt: Its format name, if known.
+            topic: The topic its pings were read from, if known.
+            first_path: The first path it was seen at, if known.
+            first_seen_at: When it was first seen (ISO 8601 UTC text).
+        """
+        with self.atomic():
+            self._conn.execute(
+                "INSERT INTO logs (sha256, size_bytes, format, topic, first_path, first_seen_at) "
+                "VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (sha256) DO UPDATE SET "
+                "size_bytes = coalesce(size_bytes, excluded.size_bytes), "
+                "format = coalesce(format, excluded.format), "
+                "topic = coalesce(topic, excluded.topic), "
+                "first_path = coalesce(first_path, excluded.first_path)",
+                (sha256, size_bytes, fmt, topic, first_path, first_seen_at),
+            )
 
     def logs(self) -> pd.DataFrame:
         """The logs the store knows, one row each, in the order they were first seen.
@@ -630,7 +402,7 @@ class LabelStore:
             reason=reason,
         )
         with self.atomic():
-            return self._append(revision)
+            return self.append(revision)
 
     def retract(
         self,
@@ -671,7 +443,7 @@ class LabelStore:
                 confidence=None,
                 annotator=probe.annotator,
                 source="manual",
-                note=_text("note", note, required=False),
+                note=clean_text("note", note, required=False),
                 reason=None,
                 scan_index=head["scan_index"],
                 t_start_ns=head["t_start_ns"],
@@ -679,6 +451,71 @@ class LabelStore:
                 retracted=True,
             )
             return self._insert(retraction, supersedes=int(head["id"]))
+
+    # -- the revision API (what imports of labels and histories build on) ------------------------
+
+    def append(self, revision: Revision) -> int:
+        """Add a checked revision at the head of its scan's chain, by the store's rule.
+
+        :meth:`add` is this with the checks of :func:`check_revision`; an import checks its rows
+        first, then appends them in one :meth:`atomic` block.
+
+        Returns:
+            The new revision's id.
+
+        Raises:
+            LabelStoreError: its time matches the chains of two different scans.
+        """
+        with self.atomic():
+            return self._append(revision)
+
+    def append_after(self, revision: Revision, supersedes: int | None) -> int:
+        """Add a checked revision that supersedes a given revision (None: a new chain).
+
+        For restoring an exported history, whose links are given, not found by time.
+
+        Returns:
+            The new revision's id.
+
+        Raises:
+            LabelStoreError: ``supersedes`` is not a revision of the store, or already superseded.
+        """
+        with self.atomic():
+            self._ensure_log(revision.log_sha256)
+            return self._insert(revision, supersedes=supersedes)
+
+    def head_of(self, revision: Revision) -> dict[str, Any] | None:
+        """The head (newest revision) of the chain that ``revision`` would join, or None.
+
+        Returns:
+            Its ``annotations`` columns, ``id`` among them.
+
+        Raises:
+            LabelStoreError: its time matches the chains of two different scans.
+        """
+        with self._translate():
+            head = self._head_of(revision)
+        return None if head is None else dict(head)
+
+    def chain_head(self, revision_id: int) -> int:
+        """The id of the newest revision of the chain through ``revision_id`` (itself if newest)."""
+        rid = revision_id
+        with self._translate():
+            while True:
+                row = self._conn.execute("SELECT id FROM annotations WHERE supersedes = ?", (rid,)).fetchone()
+                if row is None:
+                    return rid
+                rid = int(row[0])
+
+    def find_revision(self, revision: Revision) -> int | None:
+        """The id of a stored revision equal to ``revision`` in every field (time and tool too)."""
+        values = [getattr(revision, name) for name in REVISION_FIELDS]
+        values[REVISION_FIELDS.index("retracted")] = int(revision.retracted)
+        where = " AND ".join(f"{name} IS ?" for name in REVISION_FIELDS)
+        query = f"SELECT id FROM annotations WHERE {where} ORDER BY id LIMIT 1"  # noqa: S608 - fixed names
+        with self._translate():
+            row = self._conn.execute(query, values).fetchone()
+        return None if row is None else int(row[0])
 
     def _append(self, revision: Revision) -> int:
         """Insert a revision at the head of its scan's chain (call inside :meth:`atomic`)."""
@@ -735,12 +572,28 @@ class LabelStore:
         return rows[0] if rows else None
 
     def _insert(self, revision: Revision, *, supersedes: int | None) -> int:
-        values = [getattr(revision, name) for name in _REVISION_FIELDS]
-        row = dict(zip(_REVISION_FIELDS, values, strict=True))
+        values = [getattr(revision, name) for name in REVISION_FIELDS]
+        row = dict(zip(REVISION_FIELDS, values, strict=True))
         row["retracted"] = int(revision.retracted)
         if row["created_at"] is None:
             row["created_at"] = now_iso()
         row["supersedes"] = supersedes
+        if self.schema_version >= _HASHED_SCHEMA:
+            previous = None
+            if supersedes is not None:
+                found = self._conn.execute(
+                    "SELECT revision_sha256 FROM annotations AS a WHERE id = ? "
+                    "AND NOT EXISTS (SELECT 1 FROM annotations AS b WHERE b.supersedes = a.id)",
+                    (supersedes,),
+                ).fetchone()
+                if found is None:
+                    raise LabelStoreError(
+                        f"revision {supersedes} is not the newest of its chain, or not in the store",
+                        path=self.path,
+                        hint="a revision supersedes the head of its chain",
+                    )
+                previous = found[0]
+            row["revision_sha256"] = revision_sha256(row, previous)
         names = list(row)
         cursor = self._conn.execute(
             # The column names are the dataclass's own fields; every value is bound with ?.
@@ -824,6 +677,95 @@ class LabelStore:
     def revisions(self) -> list[dict[str, Any]]:
         """Every revision in the store, oldest first, as dicts of the ``annotations`` columns."""
         return self._rows("1", ())
+
+    def snapshot(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        """The logs and every revision as of one moment (one read transaction), oldest first."""
+        conn = self._conn
+        own = not conn.in_transaction  # inside atomic(), its transaction is the moment
+        with self._translate():
+            if own:
+                conn.execute("BEGIN")
+            try:
+                logs = [dict(r) for r in conn.execute("SELECT * FROM logs ORDER BY first_seen_at, sha256")]
+                revisions = [dict(r) for r in conn.execute("SELECT * FROM annotations ORDER BY id")]
+            finally:
+                if own:
+                    conn.execute("COMMIT")
+        return logs, revisions
+
+    # -- integrity -------------------------------------------------------------------------------
+
+    def head_sha256(self) -> str:
+        """One hash of the whole history: it changes when any revision is added, rewritten or removed.
+
+        Evaluations and reports record it, so a result can be traced to the exact state of the
+        store it was computed from (see :func:`~sonarlab.labels.revision.head_sha256`). A store of
+        a schema before revision hashes (opened read-only) is hashed as it would be migrated.
+        """
+        if self.schema_version >= _HASHED_SCHEMA:
+            with self._translate():
+                pairs = self._conn.execute(
+                    "SELECT id, revision_sha256 FROM annotations ORDER BY id"
+                ).fetchall()
+            return head_sha256((int(rid), sha) for rid, sha in pairs)
+        return head_sha256((int(r["id"]), sha) for r, sha, _ in _recomputed(self.revisions()))
+
+    def verify(self) -> Verification:
+        """Check every revision against its hash, every chain's links, and that none is missing.
+
+        A revision rewritten in place (``INSERT OR REPLACE`` through any SQLite client) no longer
+        matches its hash; one that was removed leaves a gap in the ids (they are never reused) or
+        a revision superseding nothing. Reads only; a store opened read-only can be verified.
+
+        Returns:
+            What was checked, the store's head hash, and each revision that does not match, the
+            first one first.
+        """
+        problems: list[tuple[int, str]] = []
+        if self.schema_version < _HASHED_SCHEMA:
+            raise LabelStoreError(
+                f"the label store has schema version {self.schema_version}, from before revision hashes",
+                path=self.path,
+                hint="open it once without --read-only (any sonarlab label command that writes) to add them",
+            )
+        with self._translate():
+            rows = self.revisions()
+            sequence = self._conn.execute(
+                "SELECT seq FROM sqlite_sequence WHERE name = 'annotations'"
+            ).fetchone()
+        ids = {int(r["id"]) for r in rows}
+        for r, expected, parent_ok in _recomputed(rows):
+            rid = int(r["id"])
+            if not parent_ok:
+                problems.append(
+                    (rid, f"revision {rid} supersedes revision {r['supersedes']}, which is not in the store")
+                )
+            elif r.get("revision_sha256") != expected:
+                problems.append(
+                    (
+                        rid,
+                        (
+                            f"revision {rid} does not match its hash: it, or the revision it "
+                            "supersedes, was changed after it was written"
+                        ),
+                    )
+                )
+        last = max([int(sequence[0]) if sequence and sequence[0] is not None else 0, *ids], default=0)
+        gone = sorted(set(range(1, last + 1)) - ids)
+        for rid in gone:
+            problems.append((rid, f"revision {rid} is missing: it was removed after it was written"))
+        problems.sort()
+        heads = {int(r["id"]) for r in rows} - {
+            int(r["supersedes"]) for r in rows if r["supersedes"] is not None
+        }
+        return Verification(
+            path=str(self.path),
+            n_revisions=len(rows),
+            n_chains=len(heads),
+            head_sha256=head_sha256((int(r["id"]), r.get("revision_sha256")) for r in rows),
+            problems=tuple(text for _, text in problems),
+            first_bad=problems[0][0] if problems else None,
+        )
 
     # -- import and export -----------------------------------------------------------------------
 
@@ -941,6 +883,49 @@ def _use_wal(conn: sqlite3.Connection, path: Path, timeout_s: float) -> None:
             delay = min(2 * delay, 0.1)
         else:
             return
+
+
+@dataclass(frozen=True, slots=True)
+class Verification:
+    """What :meth:`LabelStore.verify` found.
+
+    Attributes:
+        path: The store.
+        n_revisions: Revisions checked.
+        n_chains: Chains (scans and label sets) they form.
+        head_sha256: The store's head hash (:meth:`LabelStore.head_sha256`).
+        problems: One sentence per revision that does not match, in id order.
+        first_bad: The id of the first revision that does not match; None when all do.
+    """
+
+    path: str
+    n_revisions: int
+    n_chains: int
+    head_sha256: str
+    problems: tuple[str, ...]
+    first_bad: int | None
+
+    @property
+    def ok(self) -> bool:
+        """Whether every revision matches its hash and every chain is whole."""
+        return self.first_bad is None
+
+
+def _recomputed(rows: Sequence[Mapping[str, Any]]) -> Iterator[tuple[Mapping[str, Any], str, bool]]:
+    """Each revision (in id order), the hash it should have, and whether its parent exists.
+
+    The hash is computed from the revision's content and its parent's *stored* hash (a parent
+    without one, in an old store, by its recomputed hash), so a rewritten revision is named
+    itself, not every revision after it.
+    """
+    stored: dict[int, str | None] = {}
+    for r in sorted(rows, key=lambda r: int(r["id"])):
+        parent = r["supersedes"]
+        parent_ok = parent is None or int(parent) in stored
+        previous = None if parent is None else stored.get(int(parent))
+        expected = revision_sha256(r, previous)
+        stored[int(r["id"])] = r.get("revision_sha256") or expected
+        yield r, expected, parent_ok
 
 
 def chains(rows: Sequence[Mapping[str, Any]]) -> dict[int, int]:

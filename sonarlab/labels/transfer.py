@@ -27,10 +27,8 @@ import io
 import json
 import math
 import os
-import sqlite3
 import tempfile
 from collections.abc import Iterable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
@@ -39,19 +37,18 @@ import numpy as np
 
 from sonarlab._version import __version__
 from sonarlab.errors import LabelStoreError
-from sonarlab.labels.schema import SCHEMA_VERSION, now_iso
-from sonarlab.labels.store import (
-    _REVISION_FIELDS,
-    _SHA256,
+from sonarlab.labels.revision import (
     HISTORY_COLUMNS,
     SECTOR_SLACK_RAD,
-    LabelStore,
+    SHA256_PATTERN,
     Revision,
     check_revision,
 )
+from sonarlab.labels.schema import SCHEMA_VERSION, now_iso
 
 if TYPE_CHECKING:
     from sonarlab.io.base import Log
+    from sonarlab.labels.store import LabelStore
 
 __all__ = [
     "EXPORT_COLUMNS",
@@ -416,11 +413,11 @@ def import_csv(
         for line, revision in good:
             try:
                 with store.atomic():
-                    head = store._head_of(revision)
+                    head = store.head_of(revision)
                     if head is not None and not head["retracted"] and _same(head, revision):
                         unchanged += 1
                         continue
-                    written.append(store._append(revision))
+                    written.append(store.append(revision))
             except LabelStoreError as err:
                 bad.append(BadRow(str(path), line, err.message))
         return _report(path, len(rows), written, unchanged, bad, skip_bad=skip_bad)
@@ -441,7 +438,7 @@ def _report(
     return ImportReport(str(path), n_rows, tuple(written), unchanged, tuple(bad))
 
 
-def _same(head: sqlite3.Row, revision: Revision) -> bool:
+def _same(head: Mapping[str, Any], revision: Revision) -> bool:
     return all(head[name] == getattr(revision, name) for name in _CONTENT)
 
 
@@ -605,7 +602,6 @@ def _restore(
     A revision already in the store (same content and time) is not added again; a chain root
     joins the chain of the same scan already in the store, by the store's rule.
     """
-    conn = store._conn
     log_meta: dict[str, dict[str, Any]] = {}
     for where, meta in logs:
         try:
@@ -640,9 +636,9 @@ def _restore(
     id_map: dict[int, int] = {}
     written: list[int] = []
     unchanged = 0
-    with store.atomic(), store._translate():
+    with store.atomic():
         for sha, meta in log_meta.items():
-            store._upsert_log(
+            store.record_log(
                 sha,
                 meta.get("size_bytes"),
                 meta.get("format"),
@@ -658,18 +654,17 @@ def _restore(
                 continue
             try:
                 with store.atomic():
-                    store._ensure_log(revision.log_sha256)
-                    existing = _existing(conn, revision)
+                    existing = store.find_revision(revision)
                     if existing is not None:
                         id_map[rid] = existing
                         unchanged += 1
                         continue
                     if parent is None:
-                        head = store._head_of(revision)
+                        head = store.head_of(revision)
                         link = None if head is None else int(head["id"])
                     else:
-                        link = _newest_after(conn, id_map[parent])
-                    new = store._insert(revision, supersedes=link)
+                        link = store.chain_head(id_map[parent])
+                    new = store.append_after(revision, link)
                     id_map[rid] = new
                     written.append(new)
             except LabelStoreError as err:
@@ -680,7 +675,7 @@ def _restore(
 def _log_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
     """Check a log's metadata from a history (JSON ``logs`` entry or CSV ``log_*`` cells)."""
     sha = meta.get("sha256")
-    if not isinstance(sha, str) or not _SHA256.fullmatch(sha.strip().lower()):
+    if not isinstance(sha, str) or not SHA256_PATTERN.fullmatch(sha.strip().lower()):
         raise _RowError(f"sha256 must be 64 hexadecimal digits, got {sha!r}")
     out: dict[str, Any] = {"sha256": sha.strip().lower()}
     size = meta.get("size_bytes")
@@ -695,53 +690,11 @@ def _log_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _existing(conn: Any, revision: Revision) -> int | None:
-    # The same revision: every field equal, its time and tool too (ids and links aside).
-    values = [getattr(revision, name) for name in _REVISION_FIELDS]
-    values[_REVISION_FIELDS.index("retracted")] = int(revision.retracted)
-    where = " AND ".join(f"{name} IS ?" for name in _REVISION_FIELDS)
-    query = f"SELECT id FROM annotations WHERE {where} ORDER BY id LIMIT 1"  # noqa: S608 - fixed names, bound values
-    row = conn.execute(query, values).fetchone()
-    return None if row is None else int(row[0])
-
-
-def _newest_after(conn: Any, rid: int) -> int:
-    """The head of the chain through ``rid`` (``rid`` itself when nothing supersedes it yet)."""
-    while True:
-        row = conn.execute("SELECT id FROM annotations WHERE supersedes = ?", (rid,)).fetchone()
-        if row is None:
-            return rid
-        rid = int(row[0])
-
-
 # -- export ----------------------------------------------------------------------------------------
 
 
-def _snapshot(store: LabelStore) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
-    """The logs and revisions as of one moment (one transaction; a read one when read-only)."""
-    conn = store._conn
-    with _one_read(store):
-        logs = [dict(r) for r in conn.execute("SELECT * FROM logs ORDER BY first_seen_at, sha256")]
-        revisions = store.revisions()
-    return logs, revisions
-
-
-@contextmanager
-def _one_read(store: LabelStore) -> Iterator[None]:
-    if not store.read_only:
-        with store.atomic():
-            yield
-        return
-    with store._translate():
-        store._conn.execute("BEGIN")
-    try:
-        yield
-    finally:
-        store._conn.execute("COMMIT")
-
-
 def _history_rows(store: LabelStore) -> Iterator[dict[str, Any]]:
-    logs, revisions = _snapshot(store)
+    logs, revisions = store.snapshot()
     by_sha = {str(m["sha256"]): m for m in logs}
     for r in revisions:
         rec: dict[str, Any] = {name: r.get(name) for name in HISTORY_COLUMNS if name != "revision"}
@@ -827,7 +780,7 @@ def export_json(store: LabelStore, path: str | os.PathLike[str]) -> int:
     Returns:
         The number of revisions written.
     """
-    logs, revisions = _snapshot(store)
+    logs, revisions = store.snapshot()
     records = []
     for r in revisions:
         rec: dict[str, Any] = {"revision": r["id"]}

@@ -242,6 +242,7 @@ def _analyse(task: LogTask) -> LogPage:
     results = replay(log, model, half_angle_rad=task.half_angle_rad)
     with LabelStore(task.labels_path, read_only=True) as store:
         labels = store.labels(info.sha256)
+        labels_head = store.head_sha256()
     ev = evaluate(results, labels, label_set=task.label_set, dead_band_rad=task.dead_band_rad)
     files: dict[str, bytes] = {}
     figures: list[dict[str, str]] = []
@@ -293,6 +294,7 @@ def _analyse(task: LogTask) -> LogPage:
         "bottom_model_sha256": file_sha256(task.bottom_path),
         "bottom_model_source_sha256": model.provenance.source_sha256,
         "labels": task.labels_path,
+        "labels_head_sha256": labels_head,
         "labels_snapshot": label_snapshot(labels, ev.label_set),
         "configuration": {
             "half_angle_deg": _degrees(task.half_angle_rad),
