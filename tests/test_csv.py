@@ -462,3 +462,92 @@ def test_a_malformed_stored_mounting_is_a_clear_error(tmp_path: Path) -> None:
     ):
         sl.open_log(path)
     assert sl.open_log(path, mounting="zero=0").mounting == sl.Mounting(0.0, 1, None)  # the caller's wins
+
+
+# -- damaged own CSV: a byte that is not UTF-8, a time beyond int64 (issue 15) ------------------
+
+
+def _own_csv(tmp_path: Path) -> tuple[Path, list[bytes]]:
+    path = tmp_path / "own.csv"
+    write_csv(path, [make_batch(20, 6)])
+    return path, path.read_bytes().split(b"\n")
+
+
+def _data_line(lines: list[bytes], k: int) -> int:
+    """The index (0-based) of the k-th data row (after the comments and the header)."""
+    first = next(i for i, line in enumerate(lines) if not line.startswith(b"#")) + 1
+    return first + k
+
+
+def test_a_byte_that_is_not_utf8_names_file_line_and_column(tmp_path: Path) -> None:
+    path, lines = _own_csv(tmp_path)
+    i = _data_line(lines, 4)
+    cells = lines[i].split(b",")
+    header = lines[i - 4 - 1].split(b",")
+    col = next(j for j, name in enumerate(header) if name.startswith(b"s"))  # the first sample
+    cells[col] = b"1\xff2"
+    lines[i] = b",".join(cells)
+    path.write_bytes(b"\n".join(lines))
+    name = header[col].decode()
+    with pytest.raises(
+        sl.LogFormatError, match=rf"own\.csv:{i + 1}: column '{name}' holds .*not UTF-8 text; "
+    ):
+        read_pings(sl.open_log(path))
+
+
+def test_a_byte_that_is_not_utf8_is_one_line_on_the_command_line(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from sonarlab.cli import main
+
+    path, lines = _own_csv(tmp_path)
+    i = _data_line(lines, 2)
+    cells = lines[i].split(b",")
+    cells[1] = cells[1] + b"\xfe"  # the angle
+    lines[i] = b",".join(cells)
+    path.write_bytes(b"\n".join(lines))
+    result = CliRunner().invoke(main, ["info", str(path)])
+    assert result.exit_code == 1
+    assert result.stderr.startswith(f"Error: {path}:{i + 1}: column ")
+    assert result.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("value", [str(2**70), str(2**64 - 1), str(2**63), "-" + str(2**63 + 1)])
+def test_a_time_beyond_int64_is_an_error_at_its_line(tmp_path: Path, value: str) -> None:
+    path, lines = _own_csv(tmp_path)
+    i = _data_line(lines, 7)
+    cells = lines[i].split(b",")
+    cells[0] = value.encode()
+    lines[i] = b",".join(cells)
+    path.write_bytes(b"\n".join(lines))
+    with pytest.raises(
+        sl.LogFormatError, match=rf"own\.csv:{i + 1}: column 't_ns' holds '{value}', a time beyond"
+    ):
+        read_pings(sl.open_log(path))
+
+
+def test_the_largest_int64_time_still_reads(tmp_path: Path) -> None:
+    path, lines = _own_csv(tmp_path)
+    i = _data_line(lines, 19)
+    cells = lines[i].split(b",")
+    cells[0] = str(2**63 - 1).encode()
+    lines[i] = b",".join(cells)
+    path.write_bytes(b"\n".join(lines))
+    assert read_pings(sl.open_log(path)).t_ns[-1] == 2**63 - 1
+
+
+def test_a_mapped_time_in_seconds_beyond_int64_is_an_error_at_its_line(tmp_path: Path) -> None:
+    path = tmp_path / "m.csv"
+    path.write_text("time,angle,v1,v2\n1,10,1,2\n1e300,11,3,4\n3,12,5,4\n")
+    with pytest.raises(sl.LogFormatError, match=r"m\.csv:3: column 'time' holds 1e\+300 s, a time beyond"):
+        read_pings(sl.open_log(path, mapping=GOOD_MAP))
+
+
+def test_skipping_bad_rows_skips_a_row_that_is_not_utf8(tmp_path: Path) -> None:
+    path = tmp_path / "m.csv"
+    path.write_bytes(b"time,angle,v1,v2\n1,10,1,2\n2,11,\xe93,4\n3,12,5,4\n")
+    log = sl.open_log(path, mapping={**GOOD_MAP, "on_bad_rows": "skip"})
+    with pytest.warns(sl.DataWarning, match="not UTF-8"):
+        batch = read_pings(log)
+    np.testing.assert_array_equal(batch.t_ns, [1_000_000_000, 3_000_000_000])
+    assert [p.line for p in log.problems] == [3]

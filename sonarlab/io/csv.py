@@ -498,7 +498,8 @@ class CsvLog(Log):
                 skip_blank_lines=False,
                 engine="c",
             )
-        except (ValueError, pd.errors.ParserError):
+        except (ValueError, OverflowError, UnicodeDecodeError, pd.errors.ParserError):
+            # A malformed number, a time beyond int64, a byte that is not UTF-8: found below.
             pass
         # Slow path, only for a block that holds a bad value: find it and name its line.
         frame = pd.read_csv(
@@ -511,6 +512,7 @@ class CsvLog(Log):
             keep_default_na=False,
             skip_blank_lines=False,
             engine="c",
+            encoding_errors="replace",  # a byte that is not UTF-8 becomes U+FFFD, named below
         )
         wrong = np.zeros((len(frame), len(usecols)), dtype=bool)
         for j, col in enumerate(usecols):
@@ -519,7 +521,7 @@ class CsvLog(Log):
                 parsed = pd.to_datetime(text, errors="coerce", utc=True, format="ISO8601")
                 wrong[:, j] = (parsed.isna() & (text != "")).to_numpy(dtype=bool)
             elif col == lay.time_col and lay.time_unit == "ns":
-                wrong[:, j] = ~text.str.fullmatch(r"[+-]?\d*").to_numpy(dtype=bool)
+                wrong[:, j] = ~(text.str.fullmatch(r"[+-]?\d*") & _fits_int64(text)).to_numpy(dtype=bool)
             else:
                 if lay.decimal != ".":
                     text = text.str.replace(lay.decimal, ".", regex=False)
@@ -529,10 +531,14 @@ class CsvLog(Log):
         bad = wrong.any(axis=1)
         for row in np.flatnonzero(bad):
             col = usecols[int(np.argmax(wrong[row]))]
-            self._bad_row(
-                int(line_numbers[row]),
-                f"column {lay.header[col]!r} holds {frame[col].iloc[row]!r}, which is not a number",
-            )
+            value = str(frame[col].iloc[row])
+            if "\ufffd" in value:
+                what = "which holds bytes that are not UTF-8 text"
+            elif col == lay.time_col and lay.time_unit == "ns" and re.fullmatch(r"\s*[+-]?\d+\s*", value):
+                what = "a time beyond the 64-bit nanosecond range (years 1677 to 2262)"
+            else:
+                what = "which is not a number"
+            self._bad_row(int(line_numbers[row]), f"column {lay.header[col]!r} holds {value!r}, {what}")
         good = frame.iloc[np.flatnonzero(~bad)].reset_index(drop=True)
         out = pd.DataFrame(index=good.index)
         for col in usecols:
@@ -584,6 +590,15 @@ class CsvLog(Log):
                 values = raw_t.to_numpy(dtype=np.float64)
                 missing = ~np.isfinite(values)
                 assert lay.time_unit is not None
+                beyond = np.abs(np.nan_to_num(values)) >= _INT64_LIMIT / _NS_PER[lay.time_unit]
+                for i in np.flatnonzero(beyond & ok):
+                    self._bad_row(
+                        int(line_numbers[i]),
+                        f"column {lay.header[lay.time_col]!r} holds {float(values[i])!r} {lay.time_unit}, "
+                        "a time beyond the 64-bit nanosecond range (years 1677 to 2262)",
+                    )
+                    ok[i] = False
+                values = np.where(beyond, 0.0, values)
                 # Whole units and the fraction apart: epoch times in ms or us are exact in float64,
                 # but their product with the unit is not.
                 whole = np.floor(np.nan_to_num(values))
@@ -644,6 +659,18 @@ class CsvLog(Log):
             gain=None if lay.gain_col is None else per_ping(_Source(col=lay.gain_col)),
             frequency_hz=None if lay.freq_col is None else per_ping(_Source(col=lay.freq_col)),
         )
+
+
+_INT64_LIMIT: Final = 2.0**63
+
+
+def _fits_int64(text: pd.Series[str]) -> pd.Series[bool]:
+    """Whether each decimal integer text fits in int64 (exactly, by its digits)."""
+    digits = text.str.lstrip("+-").str.lstrip("0")
+    negative = text.str.startswith("-")
+    bound = negative.map({True: "9223372036854775808", False: "9223372036854775807"})
+    n = digits.str.len()
+    return (n < 19) | ((n == 19) & (digits <= bound))
 
 
 def _decode(raw: bytes) -> str:
