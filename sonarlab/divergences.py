@@ -19,6 +19,7 @@ from sonarlab.errors import ConfigError
 
 __all__ = [
     "DIVERGENCES",
+    "MAX_BOOTSTRAP",
     "STATUSES",
     "CountEvaluation",
     "CriterionOptions",
@@ -39,6 +40,11 @@ Status = Literal["ok", "incomplete", "few_pings_pos", "few_pings_neg", "few_ping
 """Outcome of one scan's evaluation (see :mod:`sonarlab.criterion`)."""
 DIVERGENCES: Final[tuple[Divergence, ...]] = get_args(Divergence)
 STATUSES: Final[tuple[Status, ...]] = get_args(Status)
+
+MAX_BOOTSTRAP: Final = 10_000
+"""The most bootstrap replicates per scan: each draws two (replicates x L) count arrays, so the
+bound keeps a scan's draw under 41 MB at the largest L (``--bootstrap 1000000000000`` asked for
+58 TiB)."""
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -207,6 +213,12 @@ class CriterionOptions:
                 f"CriterionOptions.pseudo_count must be >= 0 or None, got {self.pseudo_count!r}"
             )
         _int_at_least(self.bootstrap, 0, "bootstrap")
+        if self.bootstrap > MAX_BOOTSTRAP:
+            raise ConfigError(
+                f"CriterionOptions.bootstrap must be at most {MAX_BOOTSTRAP} replicates, "
+                f"got {self.bootstrap!r}",
+                hint="a few hundred to a few thousand replicates give a stable 90% interval",
+            )
         _int_at_least(self.seed, 0, "seed")
         if not 0.0 < self.level < 1.0:
             raise ConfigError(f"CriterionOptions.level must lie in (0, 1), got {self.level!r}")

@@ -39,6 +39,7 @@ import numpy.typing as npt
 from sonarlab.errors import ConfigError, ModelError
 
 __all__ = [
+    "MAX_SYMBOLS",
     "QUANTIZER_KINDS",
     "QuantileQuantizer",
     "Quantizer",
@@ -87,9 +88,17 @@ def product_bins(n_symbols: int, n_features: int) -> tuple[int, ...]:
     return tuple(bins)
 
 
+MAX_SYMBOLS: Final = 256
+"""The most symbols L a quantizer makes: a half-scan of some tens of pings cannot fill more, and
+a codebook's fit and every histogram grow with L (``--symbols 1000000`` asked for 4.5 GiB)."""
+
+
 def _check_symbols(n_symbols: object) -> int:
-    if isinstance(n_symbols, bool) or not isinstance(n_symbols, int) or n_symbols < 2:
-        raise ConfigError(f"n_symbols must be an integer >= 2, got {n_symbols!r}", hint="the default is 8")
+    if isinstance(n_symbols, bool) or not isinstance(n_symbols, int) or not 2 <= n_symbols <= MAX_SYMBOLS:
+        raise ConfigError(
+            f"n_symbols must be an integer from 2 to {MAX_SYMBOLS}, got {n_symbols!r}",
+            hint="the default is 8",
+        )
     return n_symbols
 
 

@@ -166,7 +166,7 @@ def test_errors_are_one_clear_line(args: list[str], expected: str) -> None:
         (["scans", str(DEMO), "--half-angle", "0"], "'--half-angle': 0.0 is not in the range 0.0<x<=180.0"),
         (["scans", str(DEMO), "--half-angle", "200"], "'--half-angle': 200.0 is not in the range"),
         (["scans", str(DEMO), "--jitter", "-1"], "'--jitter': -1.0 is not in the range 0.0<=x<180.0"),
-        (["scans", str(DEMO), "--max-gap", "0"], "'--max-gap': 0.0 is not in the range x>=1e-09"),
+        (["scans", str(DEMO), "--max-gap", "0"], "'--max-gap': 0.0 is not in the range 1e-09<=x<=1000000.0"),
         (["bottom", "fit", str(DEMO), "-o", "m.json", "--half-angle", "-5"], "'--half-angle': -5.0"),
         (["replay", str(DEMO), "--bottom", "MODEL", "--half-angle", "400"], "'--half-angle': 400.0"),
         (["replay", str(DEMO), "--bottom", "MODEL", "--bootstrap", "-3"], "'--bootstrap': -3 is not in"),

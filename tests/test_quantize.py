@@ -214,8 +214,8 @@ def test_defaults() -> None:
 @pytest.mark.parametrize(
     ("build", "match"),
     [
-        (lambda: UniformQuantizer(1), r"n_symbols must be an integer >= 2, got 1"),
-        (lambda: QuantileQuantizer(True), r"n_symbols must be an integer >= 2, got True"),
+        (lambda: UniformQuantizer(1), r"n_symbols must be an integer from 2 to 256, got 1"),
+        (lambda: QuantileQuantizer(True), r"n_symbols must be an integer from 2 to 256, got True"),
         (lambda: UniformQuantizer(8, bins=(2, 2)), r"bins \(2, 2\) make 4 symbols, but n_symbols is 8"),
         (lambda: UniformQuantizer(bins=(2, 0)), r"bins must be positive integers"),
         (lambda: UniformQuantizer(clip_quantile=0.5), r"clip_quantile must lie in \[0, 0\.5\)"),

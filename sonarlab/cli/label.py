@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sonarlab.cli.options import log_options, open_from, table_format_option
+from sonarlab.cli.options import HALF_ANGLE_DEG, log_options, open_from, table_format_option
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -131,7 +131,9 @@ def label() -> None:
 @_store_option(creates=True)
 @_label_set_option("default")
 @click.option("--annotator", help="Your name in the labels (default: $USER).")
-@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option(
+    "--half-angle", type=HALF_ANGLE_DEG, metavar="DEG", help="Half-width of the scanned sector in degrees."
+)
 @click.option("--start-scan", type=int, default=0, show_default=True, help="Index of the first scan shown.")
 @log_options
 @click.pass_context
@@ -194,7 +196,9 @@ def annotate_cmd(
 @click.option(
     "--skip-bad", is_flag=True, help="Import the good rows and list the bad ones (default: all or nothing)."
 )
-@click.option("--half-angle", type=float, metavar="DEG", help="Half-width of the scanned sector in degrees.")
+@click.option(
+    "--half-angle", type=HALF_ANGLE_DEG, metavar="DEG", help="Half-width of the scanned sector in degrees."
+)
 @log_options
 @click.pass_context
 def import_cmd(

@@ -22,6 +22,13 @@ from sonarlab.io.writers import Dialect, MessageKind, Storage, WriteFormat
 from sonarlab.types import LogInfo
 
 
+def _where(line: int | None, offset: int | None) -> str:
+    """Where a problem is: ``line N: ``, ``@OFFSET: `` or nothing when the reader does not say."""
+    if line is not None:
+        return f"line {line}: "
+    return "" if offset is None else f"@{offset}: "
+
+
 def _info_lines(info: LogInfo) -> list[str]:
     deg = math.degrees
     lines = [
@@ -62,10 +69,7 @@ def _info_lines(info: LogInfo) -> list[str]:
         )
     if info.problems:
         lines.append(f"problems     {len(info.problems)}")
-        lines += [
-            f"  {p.kind:<10} {'line ' + str(p.line) if p.line else '@' + str(p.offset)}: {p.message}"
-            for p in info.problems
-        ]
+        lines += [f"  {p.kind:<10} {_where(p.line, p.offset)}{p.message}" for p in info.problems]
     else:
         lines.append("problems     none")
     return lines

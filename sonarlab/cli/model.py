@@ -10,7 +10,8 @@ import click
 
 from sonarlab.cli.options import HALF_ANGLE_DEG, log_options, open_from
 from sonarlab.criterion import DIVERGENCES
-from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, QUANTIZER_KINDS
+from sonarlab.divergences import MAX_BOOTSTRAP
+from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, MAX_SYMBOLS, QUANTIZER_KINDS
 
 
 @click.group()
@@ -47,10 +48,10 @@ def bottom() -> None:
 @click.option(
     "--symbols",
     "n_symbols",
-    type=int,
+    type=click.IntRange(2, MAX_SYMBOLS),
     default=DEFAULT_SYMBOLS,
     show_default=True,
-    help="L, the number of symbols.",
+    help=f"L, the number of symbols (2 to {MAX_SYMBOLS}).",
 )
 @click.option(
     "--quantizer",
@@ -148,10 +149,10 @@ def bottom_show(model_file: Path) -> None:
 )
 @click.option(
     "--bootstrap",
-    type=click.IntRange(min=0),
+    type=click.IntRange(0, MAX_BOOTSTRAP),
     default=0,
     show_default=True,
-    help="Bootstrap replicates per scan (0: none).",
+    help=f"Bootstrap replicates per scan (0: none; at most {MAX_BOOTSTRAP:,}).",
 )
 @click.option("--start-ns", type=int, help="Only pings at or after this time (ns since the epoch).")
 @click.option("--stop-ns", type=int, help="Only pings before this time (ns since the epoch).")

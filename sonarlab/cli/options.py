@@ -19,11 +19,27 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 DEFAULT_CONFIG = "sonarlab.toml"
 
+
+class FiniteFloatRange(click.FloatRange):
+    """A float range that also refuses ``nan`` and ``inf`` (click's FloatRange lets ``nan`` by)."""
+
+    name = "float range"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        """Parse the value, check the range, and refuse what is not finite."""
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return number
+
+
 # Ranges of the options in the user's units, so that a bad value is refused naming the option
 # (the library would refuse it too, but in radians and nanoseconds, with hints for Python).
-HALF_ANGLE_DEG = click.FloatRange(0.0, 180.0, min_open=True)
-JITTER_DEG = click.FloatRange(0.0, 180.0, max_open=True)
-GAP_S = click.FloatRange(1e-9)  # the gap is taken in whole nanoseconds, at least one
+HALF_ANGLE_DEG = FiniteFloatRange(0.0, 180.0, min_open=True)
+JITTER_DEG = FiniteFloatRange(0.0, 180.0, max_open=True)
+DEAD_BAND_DEG = FiniteFloatRange(0.0, 180.0)
+ANGLE_DEG = FiniteFloatRange(-180.0, 180.0)
+GAP_S = FiniteFloatRange(1e-9, 1e6)  # whole nanoseconds, at least one; at most 11.6 days
 
 
 table_format_option = click.option(
@@ -156,13 +172,13 @@ label_set_option = click.option(
 )
 half_angle_option = click.option(
     "--half-angle",
-    type=click.FloatRange(0.0, 180.0, min_open=True),
+    type=HALF_ANGLE_DEG,
     metavar="DEG",
     help="Half-width of the scanned sector in degrees.",
 )
 dead_band_option = click.option(
     "--dead-band",
-    type=click.FloatRange(0.0, 180.0),
+    type=DEAD_BAND_DEG,
     default=0.0,
     show_default=True,
     metavar="DEG",

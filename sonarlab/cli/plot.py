@@ -19,6 +19,7 @@ from sonarlab.cli.common import (
     save_figure,
 )
 from sonarlab.cli.options import (
+    ANGLE_DEG,
     bottom_option,
     dead_band_option,
     half_angle_option,
@@ -119,7 +120,9 @@ def _label_row(
 @labels_option(False)
 @label_set_option
 @half_angle_option
-@click.option("--pipe-angle", type=float, metavar="DEG", help="Mark the pipe centre at this angle (degrees).")
+@click.option(
+    "--pipe-angle", type=ANGLE_DEG, metavar="DEG", help="Mark the pipe centre at this angle (degrees)."
+)
 @output_figure_option
 @log_options
 @click.pass_context
@@ -166,7 +169,7 @@ def plot_scan(
 @click.argument("log", type=click.Path(path_type=Path))
 @scan_option
 @click.option(
-    "--pipe-angle", type=float, metavar="DEG", help="Angle of the pipe centre (degrees, + = starboard)."
+    "--pipe-angle", type=ANGLE_DEG, metavar="DEG", help="Angle of the pipe centre (degrees, + = starboard)."
 )
 @labels_option(False)
 @label_set_option

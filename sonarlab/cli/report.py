@@ -19,6 +19,9 @@ from sonarlab.cli.options import (
     radians_or_none,
 )
 
+MAX_JOBS = 256
+"""The most local worker processes (each holds a log's scans and figures while it works)."""
+
 
 @click.command("report")
 @click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
@@ -34,10 +37,10 @@ from sonarlab.cli.options import (
 )
 @click.option(
     "--jobs",
-    type=click.IntRange(min=1),
+    type=click.IntRange(1, MAX_JOBS),
     default=1,
     show_default=True,
-    help="Logs analysed in parallel processes.",
+    help=f"Logs analysed in parallel processes (at most {MAX_JOBS}).",
 )
 @click.option(
     "--scheduler",

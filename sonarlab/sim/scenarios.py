@@ -697,6 +697,11 @@ def simulate(scenario: str, seed: int = 0, *, progress: bool = False, **params: 
     return _open_loop(chosen.name, seed, p, scene, sonar, n_pings, rng)
 
 
+MAX_SAMPLES: Final = 60_000_000
+"""The most samples (pings x n_samples) one simulated run holds: about 1.2 GB at the 20 bytes a
+sample the simulator needs (``duration_s=1e9`` asked for 149 GiB)."""
+
+
 def _n_pings(p: Mapping[str, Any], key: str, sonar: SonarConfig, what: str = "") -> int:
     """The pings in ``p[key]`` seconds, at least two sweeps' worth.
 
@@ -704,6 +709,13 @@ def _n_pings(p: Mapping[str, Any], key: str, sonar: SonarConfig, what: str = "")
         ConfigError: fewer than two sweeps, saying the shortest duration that will do.
     """
     n = round(p[key] * sonar.ping_rate_hz)
+    if n * sonar.n_samples > MAX_SAMPLES:  # a run is held in memory, about 20 bytes a sample
+        longest = MAX_SAMPLES / (sonar.n_samples * sonar.ping_rate_hz)
+        raise ConfigError(
+            f"{key}={p[key]:g} gives {n} pings{what} of {sonar.n_samples} samples, more than the "
+            f"{MAX_SAMPLES:.0e} samples (about 1.2 GB) a simulated run may hold",
+            hint=f"use {key} <= {math.floor(longest):d}, or fewer n_samples or a lower ping_rate_hz",
+        )
     least = 2 * sonar.steps_per_sweep + 1
     if n < least:
         raise ConfigError(
