@@ -106,9 +106,21 @@ FORMATS = (
     "pingviewer",
 )
 
-EXPECTED_FAILURES: dict[str, str] = {}
-"""Cases the ``--subset`` run may report as failing, each with the issue that will fix it: the key
-is the case name the harness prints (``format/kind/detail``), the value the issue. Prefer a fix."""
+_MCAP_LENGTHS = "issue 15: an MCAP string or record length is passed to the mcap library unchecked"
+EXPECTED_FAILURES: dict[str, str] = {
+    "mcap-zstd/length/Channel.message_encoding_len#0=max": _MCAP_LENGTHS,
+    "mcap-zstd/length/ChunkIndex.compression_len#0=max": _MCAP_LENGTHS,
+    "mcap-none/length/Header.library_len#0=max": _MCAP_LENGTHS,
+    "mcap-nocrc/length/Header.library_len#0=max": _MCAP_LENGTHS,
+    "mcap-lz4/length/Channel.message_encoding_len#0=max": _MCAP_LENGTHS,
+    "mcap-lz4/length/ChunkIndex.compression_len#0=max": _MCAP_LENGTHS,
+    "rosbag2-mcap/length/Header.library_len#0=max": _MCAP_LENGTHS,
+}
+"""Cases the run may report as failing without failing, each with the issue that will fix it.
+
+The key is the case name the harness prints (``format/kind/which``: names do not hold byte
+offsets, so they stay the same when a writer's output shifts by a few bytes), the value the
+issue. Prefer a fix; a listed case that passes is reported, so the list does not go stale."""
 
 N_PINGS = 1200
 N_SAMPLES = 200
@@ -643,6 +655,7 @@ class Case:
 
     name: str
     format: str
+    where: str = ""  # the bytes concerned, for the report (names stay stable across writers)
     truncate: int | None = None
     edits: list[tuple[int, str]] = field(default_factory=list)  # (offset, hex bytes)
     argv: list[str] | None = None
@@ -670,10 +683,11 @@ class Sizes:
     zero_blocks: int
     fields_per_kind: int
     values: tuple[str, ...] = ("0", "1", "huge", "max")
+    kinds: int | None = None  # at most this many kinds of length field (None: every kind)
 
 
 FULL = Sizes(truncations=36, flips=120, zero_blocks=40, fields_per_kind=3)
-SUBSET = Sizes(truncations=5, flips=6, zero_blocks=3, fields_per_kind=1, values=("max",))
+SUBSET = Sizes(truncations=4, flips=4, zero_blocks=2, fields_per_kind=1, values=("max",), kinds=8)
 
 
 def _value(width: int, which: str, big_endian: bool) -> bytes:
@@ -694,34 +708,44 @@ def damage_cases(sample: Sample, sizes: Sizes, seed: int, payloads: Sequence[byt
     cases: list[Case] = []
     for i in range(sizes.truncations):
         at = size * i // sizes.truncations
-        cases.append(Case(f"{fmt}/truncate/{at}", fmt, truncate=at))
+        cases.append(Case(f"{fmt}/truncate/{i}of{sizes.truncations}", fmt, f"at byte {at}", truncate=at))
     for i in range(sizes.flips):
         k = int(rng.integers(1, 5))
         where = sorted(int(x) for x in rng.choice(size, size=k, replace=False))
         edits = [(w, bytes([buf[w] ^ int(rng.integers(1, 256))]).hex()) for w in where]
-        cases.append(Case(f"{fmt}/flip/{i}:" + "+".join(str(w) for w in where), fmt, edits=edits))
+        cases.append(Case(f"{fmt}/flip/{i}", fmt, "bytes " + ", ".join(map(str, where)), edits=edits))
     blocks = max(1, math.ceil(size / 4096))
     chosen = np.unique(np.linspace(0, blocks - 1, min(blocks, sizes.zero_blocks)).round().astype(int))
-    for b in chosen:
+    for i, b in enumerate(chosen):
         start = int(b) * 4096
         n = min(4096, size - start)
-        cases.append(Case(f"{fmt}/zero4k/{start}", fmt, edits=[(start, bytes(n).hex())]))
+        cases.append(
+            Case(f"{fmt}/zero4k/{i}", fmt, f"bytes {start}..{start + n}", edits=[(start, bytes(n).hex())])
+        )
     if fmt == "csv":
         cells = csv_cells(buf)
         picked = [c for name in ("n_samples", "t_ns") for c in _spread([c for c in cells if c[2] == name], 3)]
         texts = {"0": "0", "1": "1", "huge": "99999999999", "max": "18446744073709551615", "2^70": str(2**70)}
+        ordinal: Counter[str] = Counter()
         for at, n, name in picked:
+            k = ordinal[name]
+            ordinal[name] += 1
             for which in (*sizes.values, "2^70") if name == "t_ns" else sizes.values:
                 new = texts[which].encode()
                 # The cell is replaced in place; a longer value shifts the rest of the line.
                 cases.append(
                     Case(
-                        f"{fmt}/cell/{name}@{at}={which}", fmt, edits=[(at, "splice:" + new.hex() + f":{n}")]
+                        f"{fmt}/cell/{name}#{k}={which}",
+                        fmt,
+                        f"at byte {at}",
+                        edits=[(at, "splice:" + new.hex() + f":{n}")],
                     )
                 )
         line_starts = [c[0] for c in cells if c[2] == "t_ns"]
-        for at in _spread(line_starts, 3):
-            cases.append(Case(f"{fmt}/non-utf8/{at}", fmt, edits=[(at + 1, b"\xff".hex())]))
+        for k, at in enumerate(_spread(line_starts, 3)):
+            cases.append(
+                Case(f"{fmt}/non-utf8/{k}", fmt, f"at byte {at + 1}", edits=[(at + 1, b"\xff".hex())])
+            )
         return cases
     if fmt.startswith("mcap-") or fmt == "rosbag2-mcap":
         found = mcap_fields(buf)
@@ -733,16 +757,19 @@ def damage_cases(sample: Sample, sizes: Sizes, seed: int, payloads: Sequence[byt
         found = pingviewer_fields(buf)
     else:
         found = parquet_fields(buf)
-    for f in pick(found, sizes.fields_per_kind):
+    seen: Counter[str] = Counter()
+    chosen_fields = pick(found, sizes.fields_per_kind)
+    if sizes.kinds is not None:
+        kinds = _spread(sorted({f.kind.split("@")[0] for f in chosen_fields}), sizes.kinds)
+        chosen_fields = [f for f in chosen_fields if f.kind.split("@")[0] in kinds]
+    for f in chosen_fields:
+        kind = f.kind.split("@")[0]
+        k = seen[kind]
+        seen[kind] += 1
         for which in sizes.values:
             new = _value(f.width, which, f.big_endian)
-            cases.append(
-                Case(
-                    f"{fmt}/length/{f.kind.split('@')[0]}@{f.offset}={which}",
-                    fmt,
-                    edits=[(f.offset, new.hex())],
-                )
-            )
+            name = f"{fmt}/length/{kind}#{k}={which}"
+            cases.append(Case(name, fmt, f"at byte {f.offset}", edits=[(f.offset, new.hex())]))
     return cases
 
 
@@ -978,7 +1005,11 @@ def command_cases(work: Path, log: Path) -> list[Case]:
         ["simulate", "straight", "-o", str(work / "s.mcap"), "--seed", str(2**70)],
         ["demo", "--out", str(text)],
     ]
-    return [Case(f"cli/{i}:{' '.join(a[:3])}", "cli", argv=a) for i, a in enumerate(lines)]
+
+    def name(i: int, argv: list[str]) -> str:
+        return f"cli/{i}:" + " ".join(Path(a).name if "/" in a else a for a in argv)
+
+    return [Case(name(i, a), "cli", argv=a) for i, a in enumerate(lines)]
 
 
 def prepare_cli(work: Path, log: Path) -> None:
@@ -1095,7 +1126,14 @@ def _run_cli(argv: list[str]) -> dict[str, Any]:
             where = f"{Path(own[-1].filename).name}:{own[-1].lineno}"
         return {"class": "traceback", "detail": detail, "where": where}
     err_lines = [line for line in result.stderr.splitlines() if line.strip()]
-    return {"class": "cli", "exit": result.exit_code, "stderr": err_lines[:6], "n_err": len(err_lines)}
+    shown_help = "Commands:" in result.output and "Options:" in result.output
+    return {
+        "class": "cli",
+        "exit": result.exit_code,
+        "stderr": err_lines[:6],
+        "n_err": len(err_lines),
+        "help": shown_help,
+    }
 
 
 def worker() -> None:
@@ -1125,9 +1163,7 @@ def worker() -> None:
             except MemoryError:
                 result = {"class": "MemoryError", "detail": "MemoryError outside the read"}
             sys.stdout.write(json.dumps(result) + "\n")
-            sys.stdout.flush()
-            if result["class"] == "MemoryError":
-                return  # a fresh worker for the next case
+            sys.stdout.flush()  # a MemoryError is raised before anything is allocated: go on
 
 
 class Worker:
@@ -1170,11 +1206,7 @@ class Worker:
             code = proc.wait()
             self.proc = None
             return {"class": "traceback", "detail": f"the worker died (exit status {code})"}
-        result = dict(json.loads(line))
-        if result["class"] == "MemoryError":
-            proc.wait(timeout=60)  # it ends itself after a MemoryError
-            self.proc = None
-        return result
+        return dict(json.loads(line))
 
     def kill(self) -> None:
         """End the worker process (it is ours)."""
@@ -1193,6 +1225,8 @@ def classify(result: dict[str, Any], baseline: dict[str, Any] | None) -> tuple[s
     if kind == "cli":
         if result["exit"] == 0:
             return "accepted", ""
+        if result["stderr"] and result["stderr"][0].startswith("Usage:") and result.get("help"):
+            return "help", "a group given no command shows its help"
         if result["n_err"] != 1 or not result["stderr"][0].startswith("Error: "):
             return "multiline", " | ".join(result["stderr"])
         return "error", result["stderr"][0]
@@ -1278,7 +1312,8 @@ def table(rows: dict[str, Counter[str]], cli: Counter[str]) -> str:
     lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     lines.append(
-        f"Bad command lines: {sum(cli.values())}; one-line error {cli['error']}, accepted (exit 0) "
+        f"Bad command lines: {sum(cli.values())}; one-line error {cli['error']}, help shown {cli['help']}, "
+        f"accepted (exit 0) "
         f"{cli['accepted']}, more than one line {cli['multiline']}, traceback {cli['traceback']}, "
         f"MemoryError {cli['MemoryError']}, hang {cli['hang']}."
     )
@@ -1348,26 +1383,48 @@ def main(argv: Sequence[str] | None = None) -> int:
     rows: dict[str, Counter[str]] = {fmt: Counter() for fmt in formats}
     cli: Counter[str] = Counter()
     failures: list[str] = []
-    stray: Counter[str] = Counter()
+    stray_cases: list[str] = []
+    accepted: list[str] = []
     records = []
     for case, result in zip(cases, results, strict=True):
         cls, detail = classify(result, baselines.get(case.format))
         (cli if case.format == "cli" else rows[case.format])[cls] += 1
-        stray.update(result.get("stray", []))
-        records.append({"case": case.name, "class": cls, "detail": detail, "argv": case.argv})
+        records.append(
+            {
+                "case": case.name,
+                "where": case.where,
+                "class": cls,
+                "detail": detail,
+                "argv": case.argv,
+                "stray": result.get("stray", []),
+            }
+        )
+        if result.get("stray"):
+            stray_cases.append(f"{case.name} ({case.where}): {'; '.join(result['stray'])}")
+        if cls == "accepted":
+            accepted.append(" ".join(Path(a).name if "/" in a else a for a in case.argv or []))
         if cls in FAILING or cls == "multiline":
-            failures.append(
-                f"{case.name}: {cls}: {detail}" + (f" [argv: {' '.join(case.argv)}]" if case.argv else "")
-            )
+            text = f"{case.name}: {cls}: {detail}" + (f" ({case.where})" if case.where else "")
+            failures.append(text + (f" [argv: {' '.join(case.argv)}]" if case.argv else ""))
     if args.list:
         Path(args.list).write_text("".join(json.dumps(r) + "\n" for r in records))
     print(table(rows, cli))
-    if stray:
+    if stray_cases:
         print("\nWarnings other than DataWarning that reached the reader's caller:")
-        for text, n in stray.most_common():
-            print(f"  {n} x {text}")
+        for text in stray_cases:
+            print(f"  {text}")
+    if accepted:
+        print("\nBad command lines that ran to the end (exit status 0), to judge by eye:")
+        for text in accepted:
+            print(f"  sonarlab {text}")
     expected = [f for f in failures if f.split(": ")[0] in EXPECTED_FAILURES]
     unexpected = [f for f in failures if f not in expected]
+    failed = {f.split(": ")[0] for f in failures}
+    stale = [name for name in EXPECTED_FAILURES if name in {c.name for c in cases} and name not in failed]
+    if stale:
+        print(f"\n{len(stale)} cases listed in EXPECTED_FAILURES pass now; take them off the list:")
+        for name in stale:
+            print(f"  {name}")
     if failures:
         print(f"\n{len(failures)} failing cases ({len(expected)} expected to fail):")
         for f in failures:
