@@ -435,6 +435,10 @@ def test_evaluate_command(campaign: Campaign, tmp_path: Path) -> None:
     assert "[0, 2) deg" in out
     assert data["provenance"]["log_sha256"] == data["log_sha256"]
     assert len(data["provenance"]["bottom_model_sha256"]) == 64
+    from sonarlab.labels import LabelStore
+
+    with LabelStore(campaign.labels, read_only=True) as store:
+        assert data["provenance"]["labels_head_sha256"] == store.head_sha256()
     frame = pd.read_csv(table)
     assert len(frame) == len(SIDES_B)
     assert set(frame["reason"]) == {"evaluated", "dead_band"}

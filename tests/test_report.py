@@ -71,6 +71,8 @@ def test_index_links_both_pages_and_shows_evaluates_numbers(campaign: Campaign, 
         sha = sl.open_log(log_path).sha256()
         assert f"SHA-256 {sha}" in html
         assert "labels SHA-256" in html
+        with sl.LabelStore(campaign.labels, read_only=True) as store:
+            assert f"store head {store.head_sha256()}" in html
         assert sl.__version__ in html
         assert 'href="index.html"' in html
         # every figure the page shows is a file next to it

@@ -726,7 +726,7 @@ class LabelStore:
             raise LabelStoreError(
                 f"the label store has schema version {self.schema_version}, from before revision hashes",
                 path=self.path,
-                hint="open it once without --read-only (any sonarlab label command that writes) to add them",
+                hint="open it once for writing (`sonarlab label import`, or LabelStore(path)) to add them",
             )
         with self._translate():
             rows = self.revisions()
