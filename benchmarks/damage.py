@@ -54,6 +54,7 @@ prints are counts, not speeds. Latest full table: docs/reliability.md.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import hashlib
 import json
 import math
@@ -1336,6 +1337,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--no-cli", action="store_true", help="skip the bad command lines")
     parser.add_argument("--list", metavar="FILE", help="write every case and its class as JSON lines")
+    parser.add_argument(
+        "--only", metavar="GLOB", help="run only the cases whose name matches, e.g. 'rosbag1/*'"
+    )
+    parser.add_argument("--keep", metavar="DIR", help="also save each damaged copy run, to look at, in DIR")
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker:
@@ -1364,6 +1369,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             prepare_cli(cli_work, cli_log)
             cli_cases = command_cases(cli_work, cli_log)
             cases += cli_cases[::3] if args.subset else cli_cases
+        if args.only:
+            cases = [c for c in cases if fnmatch.fnmatchcase(c.name, args.only)]
+        if args.keep:
+            for c in cases:
+                if c.format != "cli":
+                    folder = Path(args.keep) / c.name.replace("/", "_")
+                    folder.mkdir(parents=True, exist_ok=True)
+                    kept = _damaged_copy(c.job(samples[c.format]), folder)
+                    print(f"kept {c.name} as {kept}", file=sys.stderr)
         base_jobs = [
             {"name": f"{f}/baseline", "argv": None, "path": str(s.path), "baseline": True}
             for f, s in samples.items()
