@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -467,30 +468,32 @@ def test_a_malformed_stored_mounting_is_a_clear_error(tmp_path: Path) -> None:
 # -- damaged own CSV: a byte that is not UTF-8, a time beyond int64 (issue 15) ------------------
 
 
-def _own_csv(tmp_path: Path) -> tuple[Path, list[bytes]]:
+def _own_csv_with(
+    tmp_path: Path, row: int, column: int | str, edit: Callable[[bytes], bytes]
+) -> tuple[Path, int, str]:
+    """Sonarlab's own CSV of 20 pings with one cell of data row ``row`` edited.
+
+    ``column`` is an index or ``"sample"`` (the first sample column); ``edit`` maps the cell's
+    bytes to new ones. Returns the file, the edited line's number and the column's name.
+    """
     path = tmp_path / "own.csv"
     write_csv(path, [make_batch(20, 6)])
-    return path, path.read_bytes().split(b"\n")
-
-
-def _data_line(lines: list[bytes], k: int) -> int:
-    """The index (0-based) of the k-th data row (after the comments and the header)."""
-    first = next(i for i, line in enumerate(lines) if not line.startswith(b"#")) + 1
-    return first + k
+    lines = path.read_bytes().split(b"\n")
+    header_at = next(i for i, line in enumerate(lines) if not line.startswith(b"#"))
+    header = lines[header_at].split(b",")
+    col = next(j for j, n in enumerate(header) if n.startswith(b"s")) if column == "sample" else int(column)
+    i = header_at + 1 + row
+    cells = lines[i].split(b",")
+    cells[col] = edit(cells[col])
+    lines[i] = b",".join(cells)
+    path.write_bytes(b"\n".join(lines))
+    return path, i + 1, header[col].decode()
 
 
 def test_a_byte_that_is_not_utf8_names_file_line_and_column(tmp_path: Path) -> None:
-    path, lines = _own_csv(tmp_path)
-    i = _data_line(lines, 4)
-    cells = lines[i].split(b",")
-    header = lines[i - 4 - 1].split(b",")
-    col = next(j for j, name in enumerate(header) if name.startswith(b"s"))  # the first sample
-    cells[col] = b"1\xff2"
-    lines[i] = b",".join(cells)
-    path.write_bytes(b"\n".join(lines))
-    name = header[col].decode()
+    path, line, name = _own_csv_with(tmp_path, 4, "sample", lambda _: b"1\xff2")
     with pytest.raises(
-        sl.LogFormatError, match=rf"own\.csv:{i + 1}: column '{name}' holds .*not UTF-8 text; "
+        sl.LogFormatError, match=rf"own\.csv:{line}: column '{name}' holds .*not UTF-8 text; "
     ):
         read_pings(sl.open_log(path))
 
@@ -500,39 +503,24 @@ def test_a_byte_that_is_not_utf8_is_one_line_on_the_command_line(tmp_path: Path)
 
     from sonarlab.cli import main
 
-    path, lines = _own_csv(tmp_path)
-    i = _data_line(lines, 2)
-    cells = lines[i].split(b",")
-    cells[1] = cells[1] + b"\xfe"  # the angle
-    lines[i] = b",".join(cells)
-    path.write_bytes(b"\n".join(lines))
+    path, line, _ = _own_csv_with(tmp_path, 2, 1, lambda cell: cell + b"\xfe")  # in the angle
     result = CliRunner().invoke(main, ["info", str(path)])
     assert result.exit_code == 1
-    assert result.stderr.startswith(f"Error: {path}:{i + 1}: column ")
+    assert result.stderr.startswith(f"Error: {path}:{line}: column ")
     assert result.stderr.count("\n") == 1
 
 
 @pytest.mark.parametrize("value", [str(2**70), str(2**64 - 1), str(2**63), "-" + str(2**63 + 1)])
 def test_a_time_beyond_int64_is_an_error_at_its_line(tmp_path: Path, value: str) -> None:
-    path, lines = _own_csv(tmp_path)
-    i = _data_line(lines, 7)
-    cells = lines[i].split(b",")
-    cells[0] = value.encode()
-    lines[i] = b",".join(cells)
-    path.write_bytes(b"\n".join(lines))
+    path, line, _ = _own_csv_with(tmp_path, 7, 0, lambda _: value.encode())
     with pytest.raises(
-        sl.LogFormatError, match=rf"own\.csv:{i + 1}: column 't_ns' holds '{value}', a time beyond"
+        sl.LogFormatError, match=rf"own\.csv:{line}: column 't_ns' holds '{value}', a time beyond"
     ):
         read_pings(sl.open_log(path))
 
 
 def test_the_largest_int64_time_still_reads(tmp_path: Path) -> None:
-    path, lines = _own_csv(tmp_path)
-    i = _data_line(lines, 19)
-    cells = lines[i].split(b",")
-    cells[0] = str(2**63 - 1).encode()
-    lines[i] = b",".join(cells)
-    path.write_bytes(b"\n".join(lines))
+    path, _, _ = _own_csv_with(tmp_path, 19, 0, lambda _: str(2**63 - 1).encode())
     assert read_pings(sl.open_log(path)).t_ns[-1] == 2**63 - 1
 
 

@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from sonarlab.cli import main
+from sonarlab.cli.label import label as label_group
 from sonarlab.errors import LabelStoreError
 from sonarlab.labels import LabelStore
 from sonarlab.labels.revision import revision_sha256
@@ -241,3 +242,11 @@ def test_transfer_uses_no_private_name_of_the_store() -> None:
     text = (LABELS / "transfer.py").read_text()
     assert "store._" not in text
     assert "_REVISION_FIELDS" not in text
+
+
+@pytest.mark.parametrize("sub", sorted(label_group.commands))
+def test_every_label_command_has_an_example_and_is_in_the_readme(sub: str) -> None:
+    result = CliRunner().invoke(main, ["label", sub, "--help"])
+    assert f"sonarlab label {sub}" in result.output.split("Example", 1)[1]
+    readme = (LABELS.parent.parent / "README.md").read_text(encoding="utf-8")
+    assert f"\nsonarlab label {sub} " in readme

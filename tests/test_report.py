@@ -202,7 +202,7 @@ def test_build_checks_its_inputs(campaign: Campaign, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("option", "value", "allowed"), [("--jobs", "0", "x>=1"), ("--max-miss-images", "-1", "x>=0")]
+    ("option", "value", "allowed"), [("--jobs", "0", "1<=x<=256"), ("--max-miss-images", "-1", "x>=0")]
 )
 def test_report_command_checks_its_counts(
     campaign: Campaign, tmp_path: Path, option: str, value: str, allowed: str

@@ -315,26 +315,7 @@ def check_revision(
 REVISION_FIELDS: Final = tuple(f.name for f in fields(Revision))
 """The fields of :class:`Revision`, which are columns of the ``annotations`` table."""
 
-HASHED_COLUMNS: Final = (
-    "log_sha256",
-    "label_set",
-    "t_ns",
-    "scan_index",
-    "t_start_ns",
-    "t_end_ns",
-    "kind",
-    "pipe_angle_rad",
-    "side",
-    "confidence",
-    "annotator",
-    "source",
-    "tool",
-    "tool_version",
-    "created_at",
-    "retracted",
-    "note",
-    "reason",
-)
+HASHED_COLUMNS: Final = (*LABEL_COLUMNS[1:], "tool", "tool_version", "retracted")
 """The columns a revision's hash covers, in order: everything it says (its id and its link are
 covered through the hash of the revision it supersedes)."""
 
