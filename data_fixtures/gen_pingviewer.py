@@ -45,6 +45,9 @@ SPEED_OF_SOUND = 1500.0
 
 OFFICIAL = "data_fixtures/pingviewer-20260601-100000000.bin"
 THIRD_PARTY = "data_fixtures/pingviewer-utf8-20251231-235959500.bin"
+PERSIAN = "data_fixtures/pingviewer-fa-20260612-143015250.bin"
+PERSIAN_UTF8 = "data_fixtures/pingviewer-fa-utf8-20260612-150000000.bin"
+PERSIAN_ZERO = "\u06f0"  # EXTENDED ARABIC-INDIC DIGIT ZERO: the digits of a Persian-locale Windows
 
 
 # -- the Qt container --------------------------------------------------------------------------
@@ -65,12 +68,18 @@ def qbytes(data: bytes | None) -> bytes:
     return struct.pack(">I", len(data)) + data
 
 
-def elapsed_text(ms: int) -> str:
-    """Elapsed milliseconds as Ping Viewer writes them: ``hh:mm:ss.zzz``, a time of day."""
+def elapsed_text(ms: int, zero: str = "0") -> str:
+    """Elapsed milliseconds as Ping Viewer writes them: ``hh:mm:ss.zzz``, a time of day.
+
+    ``zero`` is the digit zero of the logging computer's locale: Ping Viewer writes the time with
+    the system's digits, ``"\u06f0"`` (Extended Arabic-Indic) on a Persian Windows, for example.
+    The separators stay ASCII.
+    """
     h, rest = divmod(ms, 3_600_000)
     m, rest = divmod(rest, 60_000)
     s, z = divmod(rest, 1000)
-    return f"{h % 24:02d}:{m:02d}:{s:02d}.{z:03d}"
+    text = f"{h % 24:02d}:{m:02d}:{s:02d}.{z:03d}"
+    return text if zero == "0" else text.translate({ord("0") + d: chr(ord(zero) + d) for d in range(10)})
 
 
 @dataclass(frozen=True)
@@ -95,9 +104,9 @@ def header(encoding: str, build: Build) -> bytes:
     return out + struct.pack(">ii", build.family, build.sensor_type)
 
 
-def record(ms: int, data: bytes | None, encoding: str) -> bytes:
-    """One log record: the elapsed time string and the device bytes."""
-    return qstring(elapsed_text(ms), encoding) + qbytes(data)
+def record(ms: int, data: bytes | None, encoding: str, zero: str = "0") -> bytes:
+    """One log record: the elapsed time string (in the digits of ``zero``) and the device bytes."""
+    return qstring(elapsed_text(ms, zero), encoding) + qbytes(data)
 
 
 # -- ping-protocol messages, packed by brping ---------------------------------------------------
@@ -283,6 +292,7 @@ def facts(
     t0_ns: int,
     encoding: str,
     build: Build,
+    zero: str = "0",
 ) -> dict[str, object]:
     """What a correct reader must find in the log, from what the generator put there."""
     pings = [(m.ping, ms) for m, ms in zip(messages, start_ms, strict=True) if m.ping is not None]
@@ -309,6 +319,7 @@ def facts(
     return {
         "size_bytes": path.stat().st_size,
         "string_encoding": encoding,
+        "time_digits": f"U+{ord(zero):04X}",
         "header": {
             "commit": build.commit or "",
             "date": build.date or "",
@@ -414,6 +425,53 @@ def third_party_log(path: Path, rng: np.random.Generator) -> dict[str, object]:
     return facts(path, messages, start_ms, records, local_ns(path.stem[-18:]), "utf-8", build)
 
 
+def persian_log(path: Path, rng: np.random.Generator, encoding: str) -> dict[str, object]:
+    """A log from a Persian-locale computer: its time strings carry Extended Arabic-Indic digits.
+
+    UTF-16BE (the official app on Windows): ``device_data`` pings of a sector sweep. UTF-8 (a
+    third-party logger): ``auto_device_data`` pings of a continuous rotation, and each digit is
+    two bytes, so the time strings are 21 bytes long. The elapsed times start near two hours
+    and cross 02:00:00, so that every digit occurs.
+    """
+    auto = encoding == "utf-8"
+    messages = [Message(device_information(), 7_198_400)]
+    ms = 7_198_470  # 01:59:58.470 since logging started
+    sweep = np.concatenate([np.arange(150, 251, 5), np.arange(245, 150, -5)])
+    for i in range(36 if auto else 48):
+        angle = int((12 * i + 100) % 400) if auto else int(sweep[i % len(sweep)])
+        n = 90 if auto else 110
+        samples = echoes(angle, n, rng)
+        period = 1111 if auto else 2222
+        message = auto_device_data(angle, samples, num_steps=12) if auto else device_data(angle, samples)
+        ping: dict[str, object] = {
+            "type": "ping360.auto_device_data" if auto else "ping360.device_data",
+            "angle": angle,
+            "n_samples": n,
+            "samples": samples.tobytes(),
+            "gain_setting": 0 if auto else 1,
+            "transmit_frequency": 800 if auto else 750,
+            "sample_period": period,
+        }
+        messages.append(Message(message, ms, ping))
+        ms += 37 + int(rng.integers(0, 7))
+    records, start_ms = cut_records(
+        messages,
+        rng,
+        p_split=0.25,
+        p_join=0.35 if auto else 0.2,
+        forced_splits={4: [1], 9: [6]},
+        empty_after={3: b"", 11: None},
+    )
+    build = (
+        Build(commit=None, date=None, tag="pvlog 0.3", os_name="Raspbian GNU/Linux 12", os_version="12")
+        if auto
+        else Build(os_name="Windows 10 Version 22H2", os_version="10.0.19045")
+    )
+    blob = header(encoding, build) + b"".join(record(t, d, encoding, PERSIAN_ZERO) for t, d in records)
+    path.write_bytes(blob)
+    return facts(path, messages, start_ms, records, local_ns(path.stem[-18:]), encoding, build, PERSIAN_ZERO)
+
+
 def generate(root: Path) -> dict[str, dict[str, object]]:
     """Write the Ping Viewer fixtures under ``root / "data_fixtures"``; return their golden facts."""
     rng = np.random.default_rng(20260601)
@@ -422,6 +480,8 @@ def generate(root: Path) -> dict[str, dict[str, object]]:
     return {
         OFFICIAL: official_log(root / OFFICIAL, rng),
         THIRD_PARTY: third_party_log(root / THIRD_PARTY, rng),
+        PERSIAN: persian_log(root / PERSIAN, rng, "utf-16-be"),
+        PERSIAN_UTF8: persian_log(root / PERSIAN_UTF8, rng, "utf-8"),
     }
 
 

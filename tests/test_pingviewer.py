@@ -14,6 +14,7 @@ import math
 import shutil
 import struct
 import tracemalloc
+import unicodedata
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -31,14 +32,15 @@ import sonarlab as sl
 from data_fixtures import gen_pingviewer as gen
 from sonarlab.angles import apply_mounting
 from sonarlab.io import pingviewer as pv
-from tests.conftest import ROOT
+from tests.conftest import ROOT, run_cli
 
 GOLDEN: dict[str, dict[str, object]] = json.loads(
     (ROOT / "data_fixtures" / "pingviewer-golden.json").read_text(encoding="utf-8")
 )
 OFFICIAL = ROOT / gen.OFFICIAL
 THIRD_PARTY = ROOT / gen.THIRD_PARTY
-FIXTURES = [gen.OFFICIAL, gen.THIRD_PARTY]
+PERSIAN = ROOT / gen.PERSIAN
+FIXTURES = [gen.OFFICIAL, gen.THIRD_PARTY, gen.PERSIAN, gen.PERSIAN_UTF8]
 T0_OFFICIAL = 1_780_308_000_000_000_000  # 2026-06-01T10:00:00 (the name's local time, read as UTC)
 
 
@@ -305,6 +307,16 @@ def test_fixture_reads_as_its_golden_facts(name: str) -> None:
     assert topic.message_type == ",".join(types)
     assert topic.message_count == facts["n_pings"]
     assert (topic.t_start_ns, topic.t_end_ns) == (facts["t_start_ns"], facts["t_end_ns"])
+    assert topic.adapter == pv.PING360_ADAPTER
+
+
+def test_info_calls_the_ping_stream_sonar() -> None:
+    out = run_cli("info", str(PERSIAN))
+    (line,) = [ln for ln in out.splitlines() if ln.startswith("topic")]
+    assert "ping360" in line
+    assert "not sonar" not in line
+    assert f"(read as {pv.PING360_ADAPTER})" in line
+    assert "pings        48" in out
 
 
 @pytest.mark.parametrize("name", FIXTURES)
@@ -383,6 +395,148 @@ def test_mixed_string_encodings_are_decoded_one_by_one(tmp_path: Path) -> None:
     assert problems == ()
     assert batch.t_ns.tolist() == [T0_OFFICIAL + 10_000_000, T0_OFFICIAL + 20_000_000]
     assert samples_of(batch) == [bytes(range(50))] * 2
+
+
+# -- time strings in the logging computer's digits -----------------------------------------------
+
+# The digit zero of scripts whose locales write their own digits (each block holds 0..9 in order).
+LOCALE_ZEROS = {
+    "arabic-indic": "\u0660",
+    "extended-arabic-indic": "\u06f0",  # Persian, Urdu
+    "devanagari": "\u0966",  # Hindi, Marathi, Nepali
+    "bengali": "\u09e6",
+    "thai": "\u0e50",
+    "myanmar": "\u1040",
+    "full-width": "\uff10",
+    "adlam": "\U0001e950",  # outside the BMP: a surrogate pair in UTF-16, 4 bytes in UTF-8
+}
+
+
+@pytest.mark.parametrize("name", [gen.PERSIAN, gen.PERSIAN_UTF8])
+def test_persian_fixtures_carry_extended_arabic_indic_digits(name: str) -> None:
+    """The fixtures really have the trait (else the golden-facts tests prove nothing about it)."""
+    blob = (ROOT / name).read_bytes()
+    encoding = GOLDEN[name]["string_encoding"]
+    assert isinstance(encoding, str)
+    texts = [blob[r.start + 4 : r.data_start - 4].decode(encoding) for r in REFERENCES[name].records]
+    assert len(texts) == golden_int(name, "n_records")
+    digits = {c for t in texts for c in t if c not in ":."}
+    assert digits == {chr(0x06F0 + d) for d in range(10)}  # every digit occurs, and only those
+    assert GOLDEN[name]["time_digits"] == "U+06F0"
+    widths = {r.data_start - 4 - r.start - 4 for r in REFERENCES[name].records}
+    assert widths == ({24} if encoding == "utf-16-be" else {21})  # 2-byte digits in UTF-8
+
+
+def locale_log(tmp_path: Path, zero: str, encoding: str, stamps: list[int], name: str = "x") -> Path:
+    """A small log of one ping per record, with times written in the digits of ``zero``."""
+    pings = [gen.device_data(150 + 3 * i, np.full(60, i, np.uint8)) for i in range(len(stamps))]
+    blob = gen.header(encoding, gen.Build()) + b"".join(
+        gen.record(ms, ping, encoding, zero) for ms, ping in zip(stamps, pings, strict=True)
+    )
+    path = tmp_path / f"{name}-20260601-100000000.bin"
+    path.write_bytes(blob)
+    return path
+
+
+STAMPS = [0, 1, 3_599_999, 3_723_456, 45_296_789, 86_399_999, 3_000]  # the last wraps past 24 h
+
+
+@pytest.mark.parametrize("zero", LOCALE_ZEROS.values(), ids=LOCALE_ZEROS.keys())
+@pytest.mark.parametrize("encoding", ["utf-16-be", "utf-8"])
+@pytest.mark.parametrize("fast", [True, False])
+def test_time_strings_in_any_decimal_digits_are_read(
+    tmp_path: Path, zero: str, encoding: str, fast: bool
+) -> None:
+    ascii_log = locale_log(tmp_path, "0", encoding, STAMPS, "ascii")
+    local_log = locale_log(tmp_path, zero, encoding, STAMPS, "local")
+    before = pv._FAST
+    pv._FAST = fast
+    try:
+        want, _ = read_quietly(ascii_log)
+        got, problems = read_quietly(local_log, chunk_bytes=257)
+    finally:
+        pv._FAST = before
+    assert problems == ()
+    elapsed = [*STAMPS[:-1], 86_400_000 + STAMPS[-1]]
+    assert ((got.t_ns - T0_OFFICIAL) // 1_000_000).tolist() == elapsed
+    assert_same_pings(got, want)
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    digits=st.lists(
+        st.characters(categories=["Nd"]), min_size=9, max_size=9
+    ),  # any decimal digits, of any scripts, mixed
+    utf8=st.booleans(),
+    chunk=st.integers(40, 600),
+)
+def test_any_mixture_of_decimal_digits_reads_alike_by_both_paths(
+    tmp_path: Path, digits: list[str], utf8: bool, chunk: int
+) -> None:
+    value = [unicodedata.decimal(c) for c in digits]
+    value[2] %= 6  # tens of minutes and of seconds
+    value[4] %= 6
+    chars = [chr(ord(c) - unicodedata.decimal(c) + v) for c, v in zip(digits, value, strict=True)]
+    hh, mm, ss, zzz = ("".join(chars[a:b]) for a, b in ((0, 2), (2, 4), (4, 6), (6, 9)))
+    text = f"{hh}:{mm}:{ss}.{zzz}"
+    ms = int(text[0:2]) * 3_600_000 + int(text[3:5]) * 60_000 + int(text[6:8]) * 1000 + int(text[9:12])
+    encoding = "utf-8" if utf8 else "utf-16-be"
+    ping = gen.device_data(7, np.arange(55, dtype=np.uint8))
+    record = gen.qstring(text, encoding) + gen.qbytes(ping)
+    path = tmp_path / "mixed-digits-20260601-100000000.bin"
+    path.write_bytes(gen.header(encoding, gen.Build()) + record * 3)
+    fast, exact = outcome(path, chunk, fast=True), outcome(path, chunk, fast=False)
+    assert not isinstance(fast, str) and not isinstance(exact, str)
+    assert_same_pings(fast[0], exact[0])
+    assert fast[1] == exact[1] == ()
+    assert ((fast[0].t_ns - T0_OFFICIAL) // 1_000_000).tolist() == [ms] * 3
+
+
+def test_a_start_time_in_local_digits_in_the_file_name_is_read() -> None:
+    persian = "".join(chr(0x06F0 + int(c)) if c.isdigit() else c for c in "20260601-100000123.bin")
+    assert pv.start_time_from_name(persian) == T0_OFFICIAL + 123_000_000
+
+
+@pytest.mark.parametrize("fast", [True, False])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        "\u06f0\u06f1:\u06f6\u06f0:\u06f0\u06f0.\u06f0\u06f0\u06f0",  # 60 minutes
+        "\u06f0\u06f1:\u06f2x:\u06f0\u06f0.\u06f0\u06f0\u06f0",  # a letter for a digit
+        "\u2160\u2161:\u06f2\u06f0:\u06f0\u06f0.\u06f0\u06f0\u06f0",  # Roman numerals: not decimal
+        "\u06f0\u06f1\u066b\u06f2\u06f0:\u06f0\u06f0.\u06f0\u06f0\u06f0"[:12],  # another separator
+    ],
+)
+def test_a_malformed_time_string_is_reported_as_such_never_as_a_cut(
+    tmp_path: Path, bad: str, fast: bool
+) -> None:
+    ping = gen.device_data(9, np.arange(60, dtype=np.uint8))
+    good = gen.record(100, ping, "utf-16-be", gen.PERSIAN_ZERO)
+    broken = gen.qstring(bad, "utf-16-be") + gen.qbytes(ping)
+    head = gen.header("utf-16-be", gen.Build())
+    before = pv._FAST
+    pv._FAST = fast
+    try:
+        # Amid good records: that record alone is skipped, named with what it holds.
+        path = tmp_path / "one-20260601-100000000.bin"
+        path.write_bytes(head + good + broken + good)
+        got = read(path)
+        assert len(got.pings) == 2
+        (corrupt,) = got.problems
+        assert corrupt.kind == "corrupt"
+        assert corrupt.offset == len(head) + len(good)
+        assert f"has a malformed time string {bad!r}" in corrupt.message
+        # In every record: an error that says so, not that the log was cut.
+        path = tmp_path / "all-20260601-100000000.bin"
+        path.write_bytes(head + broken * 4)
+        with pytest.raises(sl.LogFormatError) as caught:
+            read(path)
+    finally:
+        pv._FAST = before
+    text = str(caught.value)
+    assert f"@{len(head)}: no Ping360 ping could be read: the record at offset {len(head)} has a " in text
+    assert f"malformed time string {bad!r}" in text
+    assert "cut" not in text
 
 
 # -- times and ranges ---------------------------------------------------------------------------

@@ -15,6 +15,13 @@ UTF-8 in logs written by some third-party loggers. Each string is decoded on its
 (and a mixture) are read. A QByteArray is a uint32 byte count and the bytes. A count of
 0xFFFFFFFF marks a null string or array.
 
+Ping Viewer writes the time strings with the logging computer's digits: a Persian-locale
+Windows writes Extended Arabic-Indic digits (U+06F0..U+06F9), a Hindi one Devanagari digits.
+Any Unicode decimal digits (``str.isdecimal``, of any script, even mixed) are read, in UTF-16BE
+and in UTF-8 (where such a digit takes 2 to 4 bytes, so the string is 12 to 39 bytes long; in
+UTF-16BE 24, or up to 42 with digits outside the BMP). The separators ``:`` and ``.`` are ASCII.
+The digits of the start time in the file name may be any decimal digits too.
+
 The records' bytes form one continuous stream in the Blue Robotics ping protocol. A record may
 hold part of a message or several messages. A message is ``'B' 'R'``, u16 payload length, u16
 message id, u8 source and u8 destination device ids, the payload, and a u16 checksum (the sum of
@@ -51,8 +58,10 @@ Damage:
     the next valid record header. When it finds one, the record's data is taken up to it
     (``corrupt``). When it does not, the record's bytes up to the end of the file are used
     (``truncated``). In neither case is memory allocated for the bogus length. A record with a
-    malformed time string, or a time string length other than 12 or 24, is skipped up to the
-    next valid record header (``corrupt``). A file that ends inside a record or a message yields
+    malformed time string (not ``hh:mm:ss.zzz`` in decimal digits, or of a length no time string
+    has) is skipped up to the next valid record header (``corrupt``; the message quotes the
+    string). A log in which no record's time can be read is a :class:`LogFormatError` that says
+    so, never a truncation. A file that ends inside a record or a message yields
     every complete message before the cut, plus one ``truncated`` problem at the offset where
     reading stopped (the start of the cut record or message). A file that holds no complete ping
     raises :class:`LogFormatError`, and so does a header that is not Ping Viewer's, is cut short
@@ -69,12 +78,15 @@ Performance:
     The file is read in blocks of ``chunk_bytes``. Records are chained with numpy: candidate
     record headers are found by their length bytes, each one points at the next record, and
     time strings are checked and decoded as arrays. An exact loop over records takes over only
-    at damage or a block's end. The records' device bytes are joined into one buffer per block,
-    with a map from buffer offsets to record times and file offsets. Frame candidates (``BR``)
-    and their lengths are found with numpy. The walk over them assumes every complete candidate
-    is valid, then checks only the checksums of the messages it took (as rows of one strided
-    view when they are alike). If one fails, all candidates are checked (``add.reduceat`` over
-    their bounds) and the walk is redone. Ping fields and samples are then gathered with numpy.
+    at damage or a block's end. Time strings in ASCII digits are checked as bytes; others are
+    decoded to code points with numpy (a digit's value looked up once per distinct code point),
+    so a Persian log is read on the same fast path. The records' device bytes are joined into
+    one buffer per block, with a map from buffer offsets to record times and file offsets.
+    Frame candidates (``BR``) and their lengths are found with numpy. The walk over them
+    assumes every complete candidate is valid, then checks only the checksums of the messages it
+    took (as rows of one strided view when they are alike). If one fails, all candidates are
+    checked (``add.reduceat`` over their bounds) and the walk is redone. Ping fields and samples
+    are then gathered with numpy.
     The undecided tail of the stream, at most one message long, carries over to the next block,
     so memory does not grow with the file's length.
 """
@@ -87,6 +99,7 @@ import math
 import re
 import struct
 import time
+import unicodedata
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -120,6 +133,8 @@ DEVICE_DATA: Final = 2300
 AUTO_DEVICE_DATA: Final = 2301
 """Ping360 ``auto_device_data``: a ping sent in auto-transmit mode."""
 DEFAULT_CHUNK_BYTES: Final = 4 << 20
+PING360_ADAPTER: Final = "the Ping360's own ping messages (angle in gradians)"
+"""What ``info()`` says the ``ping360`` stream is read as."""
 
 QT_NULL: Final = 0xFFFFFFFF
 _MAGIC_UTF16: Final = struct.pack(">I", 2 * len(MAGIC)) + MAGIC.encode("utf-16-be")
@@ -138,21 +153,36 @@ _FRAME_OVERHEAD: Final = 10  # header and checksum
 _STATIC_PAYLOAD: Final = {DEVICE_DATA: 14, AUTO_DEVICE_DATA: 20}
 _SENSOR_TYPES: Final = {0: "unknown sensor", 1: "Ping1D echosounder", 2: "Ping360"}
 
-# A record's time string, in UTF-16BE or UTF-8; the regex also finds record starts on resync.
+# A record's time string "hh:mm:ss.zzz" (12 characters) is written with the logging computer's
+# digits: ASCII, or any other Unicode decimal digits (Extended Arabic-Indic on a Persian Windows,
+# Devanagari, full-width...). Its byte count is 12 (ASCII UTF-8) to 42 (UTF-16BE, each digit a
+# surrogate pair). The ASCII forms are matched with these byte patterns (the common case).
 _TIME_UTF16 = rb"(?:\x00[0-9]){2}\x00:\x00[0-5]\x00[0-9]\x00:\x00[0-5]\x00[0-9]\x00\.(?:\x00[0-9]){3}"
 _TIME_UTF8 = rb"[0-9]{2}:[0-5][0-9]:[0-5][0-9]\.[0-9]{3}"
 _TIME_RE = re.compile(_TIME_UTF16 + b"|" + _TIME_UTF8)
-_RECORD_RE = re.compile(b"\x00\x00\x00\x18" + _TIME_UTF16 + b"|\x00\x00\x00\x0c" + _TIME_UTF8)
-_RECORD_HEAD_MAX: Final = 4 + 24 + 4
+_TIME_BYTES_MIN: Final = 12
+_TIME_BYTES_MAX: Final = 42
+# Where a record may start, on resync: a time string length, then a string with the separators of
+# "hh:mm:ss.zzz" in place and any characters between them; :func:`_parse_time` decides. (A
+# lookahead, so that a false start cannot hide a true one that overlaps it.)
+_CHAR16 = rb"(?:[\xd8-\xdb].[\xdc-\xdf].|..)"
+_CHAR8 = rb"(?:[\x80-\xff]{1,4}|[0-9])"
+_SHAPE16 = rb"%s{2}\x00:%s{2}\x00:%s{2}\x00\.%s{3}" % ((_CHAR16,) * 4)
+_SHAPE8 = rb"%s{2}:%s{2}:%s{2}\.%s{3}" % ((_CHAR8,) * 4)
+_RECORD_RE = re.compile(rb"(?=\x00\x00\x00[\x0c-\x2a](?:" + _SHAPE16 + b"|" + _SHAPE8 + b"))", re.DOTALL)
+_RECORD_HEAD_MAX: Final = 4 + _TIME_BYTES_MAX + 4
 # Positions of the digits among the 12 characters of "hh:mm:ss.zzz", and their weights in ms.
 _DIGIT_AT = np.array([0, 1, 3, 4, 6, 7, 9, 10, 11])
 _DIGIT_MS = np.array([36_000_000, 3_600_000, 600_000, 60_000, 10_000, 1_000, 100, 10, 1])
+_DIGIT_POSITIONS: Final = tuple(_DIGIT_AT.tolist())
+_DIGIT_WEIGHTS: Final = tuple(_DIGIT_MS.tolist())
+_SEPARATORS: Final = ((2, ":"), (5, ":"), (8, "."))
 
 # The fast paths (numpy record chain; walk first, check the walk's checksums after) give the
 # results of the exact paths they fall back to. The tests switch them off to check that.
 _FAST = True
 
-_NAME_TIME = re.compile(r"(?<!\d)(\d{8})-(\d{9})(?!\d)")
+_NAME_TIME = re.compile(r"(?<!\d)(\d{8})-(\d{9})(?!\d)")  # \d: any decimal digits, as in the records
 
 _FIX_CUT = "the log was cut short: copy it again from the recording computer if you can"
 
@@ -189,7 +219,7 @@ def start_time_from_name(name: str) -> int | None:
     found = _NAME_TIME.search(Path(name).stem)
     if found is None:
         return None
-    day, clock = found.groups()
+    day, clock = ("".join(str(unicodedata.decimal(c)) for c in g) for g in found.groups())
     try:
         parsed = time.strptime(day + clock[:6], "%Y%m%d%H%M%S")
     except ValueError:
@@ -433,6 +463,7 @@ class PingViewerLog(Log):
                 message_count=sum(counts.values()),
                 t_start_ns=lo,
                 t_end_ns=hi,
+                adapter=PING360_ADAPTER,
             ),
         )
 
@@ -457,7 +488,7 @@ class PingViewerLog(Log):
             for segments in records.read(f, bar):
                 yield from framer.feed(segments, final=False)
             yield from framer.feed(None, final=True)
-        framer.finish(records.truncated)
+        framer.finish(records.truncated, records.malformed)
 
 
 class _RecordReader:
@@ -471,6 +502,7 @@ class _RecordReader:
         self.log = log
         self.size = log._size
         self.truncated: tuple[int, str] | None = None
+        self.malformed: tuple[int, str] | None = None  # the first record with a bad time string
         self._last_ms = 0
         self._day = 0
 
@@ -505,21 +537,25 @@ class _RecordReader:
                     if p > n:
                         pending, p = p - n, n
             bounds: list[int] = []  # start, end of each record the exact loop parsed, flat
+            other_ms: list[int] = []  # their times when not in ASCII digits, else -1
             jump: int | None = None  # file offset to go on from, after a damaged record
             stop = False
             while not pending:
                 if p + 4 > n:
                     break
                 tl = unpack(buf, p)[0]
-                if tl == 24 or tl == 12:  # noqa: PLR1714 - the fastest test in this hot loop
+                if _TIME_BYTES_MIN <= tl <= _TIME_BYTES_MAX:
                     q = p + 4 + tl
                     if q + 4 > n:
                         break
-                    good = match(buf, p + 4, q) is not None
+                    parsed = -1 if match(buf, p + 4, q) is not None else _parse_time(buf[p + 4 : q])
+                    good = parsed is not None  # -1: ASCII digits, whose time is read with numpy below
+                    t_ms = -1 if parsed is None else parsed
                 else:
                     good = False
                 if not good:
-                    jump, stop = self._bad_time(f, pos + p, tl)
+                    shown = buf[p + 4 : p + 4 + tl] if _TIME_BYTES_MIN <= tl <= _TIME_BYTES_MAX else None
+                    jump, stop = self._bad_time(f, pos + p, tl, shown)
                     break
                 dl = unpack(buf, q)[0]
                 e = q + 4 + dl
@@ -529,6 +565,7 @@ class _RecordReader:
                     e = q + 4 + self._bad_length(f, pos + p, pos + q + 4, dl)
                 bounds.append(p)
                 bounds.append(e)
+                other_ms.append(t_ms)
                 if e > n:
                     pending = e - n
                     p = n
@@ -537,7 +574,11 @@ class _RecordReader:
             slow = np.asarray(bounds, np.int64).reshape(-1, 2)
             rec_at = np.concatenate((fast_at, slow[:, 0]))
             rec_end = np.concatenate((fast_end, slow[:, 1]))
-            slow_ms = _elapsed_of(_time_chars(arr, slow[:, 0], arr[slow[:, 0] + 3] == 24)[0])
+            slow_ms = np.asarray(other_ms, np.int64)
+            in_ascii = slow_ms < 0
+            if in_ascii.any():
+                at = slow[in_ascii, 0]
+                slow_ms[in_ascii] = _elapsed_of(_time_chars(arr, at, arr[at + 3] == 24)[0])
             ms = self._unwrap(np.concatenate((fast_ms, slow_ms)))
             segments, last_ms = self._segments(arr, pos, head, pending_ms, rec_at, rec_end, ms, min(p, n))
             if segments is not None:
@@ -577,8 +618,7 @@ class _RecordReader:
         ``at``, end at ``end`` (perhaps past ``used``, the buffer's end), one after another, and
         have times ``ms``.
         """
-        wide = arr[at + 3] == 24  # the time string's length: 24 (UTF-16BE) or 12 (UTF-8) bytes
-        header = 8 + np.where(wide, 24, 12)
+        header = 8 + arr[at + 3].astype(np.int64)  # the time string's length is its u32's low byte
         first = at + header
         stops = np.minimum(end, used)
         keep_head = head > 0
@@ -627,23 +667,31 @@ class _RecordReader:
         self._day = int(day[-1])
         return np.asarray(ms + day * _MS_PER_DAY, np.int64)
 
-    def _bad_time(self, f: IO[bytes], at: int, tl: int) -> tuple[int | None, bool]:
-        """Skip the record at ``at`` whose time string is malformed: (where to go on, stop?)."""
-        what = "null" if tl == QT_NULL else "malformed" if tl in (12, 24) else f"{tl}-byte"
+    def _bad_time(self, f: IO[bytes], at: int, tl: int, raw: bytes | None) -> tuple[int | None, bool]:
+        """Skip the record at ``at`` whose time string is malformed: (where to go on, stop?).
+
+        ``raw``: the string's bytes, when its length is one a time string can have.
+        """
+        if raw is not None:
+            what = f"malformed time string {_shown(raw)} (not hh:mm:ss.zzz, in any digits)"
+        else:
+            what = "null time string" if tl == QT_NULL else f"{tl}-byte time string"
+        if self.malformed is None:
+            self.malformed = (at, what)
         here = f.tell()
         nxt = self._find_record(f, at + 1)
         f.seek(here)
         if nxt is None:
             self.log._problem(
                 "corrupt",
-                f"the record at offset {at} has a {what} time string, and no valid record follows; "
+                f"the record at offset {at} has a {what}, and no valid record follows; "
                 f"the last {self.size - at} bytes of the file were skipped",
                 offset=at,
             )
             return None, True
         self.log._problem(
             "corrupt",
-            f"the record at offset {at} has a {what} time string; {nxt - at} bytes were skipped to "
+            f"the record at offset {at} has a {what}; {nxt - at} bytes were skipped to "
             f"the next valid record, at offset {nxt}",
             offset=at,
         )
@@ -688,8 +736,8 @@ class _RecordReader:
                 i = found.start()
                 if i >= limit:
                     break
-                tl = 24 if data[i + 3] == 24 else 12
-                if i + 8 + tl > len(data):
+                tl = data[i + 3]
+                if i + 8 + tl > len(data) or _parse_time(data[i + 4 : i + 4 + tl]) is None:
                     continue
                 dl = _U32.unpack_from(data, i + 4 + tl)[0]
                 if dl == QT_NULL or base + i + 8 + tl + dl <= size:
@@ -898,14 +946,29 @@ class _Framer:
 
     # -- end of stream ----------------------------------------------------------------------
 
-    def finish(self, record_cut: tuple[int, str] | None) -> None:
-        """Report what the pass skipped, or raise when it found no ping at all."""
+    def finish(self, record_cut: tuple[int, str] | None, malformed: tuple[int, str] | None = None) -> None:
+        """Report what the pass skipped, or raise when it found no ping at all.
+
+        ``malformed``: the first record skipped for its time string, as (offset, what it holds).
+        """
         cuts = [c for c in (record_cut, self.tail) if c is not None]
         log = self.log
         if self.n_pings == 0:
             stopped = min((c[0] for c in cuts), default=log._size)
             seen = ", ".join(f"{c} with id {i}" for i, (c, _) in sorted(self.others.items()))
             held = f"; it holds only other ping-protocol messages ({seen})" if seen else ""
+            if malformed is not None and log.header.sensor_type in (0, 2):
+                # Not a cut: the records are there, but their times cannot be read.
+                at, what = malformed
+                raise LogFormatError(
+                    f"no Ping360 ping could be read: the record at offset {at} has a {what}, and no "
+                    f"record after it could be read either{held}",
+                    path=log.path,
+                    offset=at,
+                    hint="Ping Viewer writes each record's time as hh:mm:ss.zzz (in the computer's "
+                    "digits, which sonarlab reads in any script); if Ping Viewer wrote this log, "
+                    "report it to sonarlab with the log attached",
+                )
             if log.header.sensor_type not in (0, 2):
                 hint = f"its header says the sensor is a {log.header.sensor}; sonarlab reads Ping360 logs"
             elif cuts:
@@ -1013,11 +1076,11 @@ def _record_chain(arr: ByteArray, p0: int, limit: int) -> tuple[IntArray, IntArr
     """
     n = len(arr)
     empty = np.empty(0, np.int64)
-    if p0 + 4 > n or arr[p0 + 3] not in (12, 24):
+    if p0 + 4 > n or not _TIME_BYTES_MIN <= arr[p0 + 3] <= _TIME_BYTES_MAX:
         return empty, empty, empty  # the exact loop reads (and reports) any other length
-    # The u32 is 00 00 00 18 (24) or 00 00 00 0c (12), the same in every record of a file: find
-    # the first record's low byte, then check the zeros. A record of the other width ends the
-    # chain (the exact loop reads it).
+    # The u32 is 00 00 00 18 (24: UTF-16BE) or 00 00 00 0c (12: UTF-8), or another count of up to
+    # 42 for other digits, the same in every record of a file: find the first record's low byte,
+    # then check the zeros. A record of another width ends the chain (the exact loop reads it).
     cand = np.flatnonzero(arr[p0 + 3 :] == arr[p0 + 3]) + p0
     cand = cand[(arr[cand] == 0) & (arr[cand + 1] == 0) & (arr[cand + 2] == 0)]
     if not len(cand) or cand[0] != p0:
@@ -1047,13 +1110,134 @@ def _record_chain(arr: ByteArray, p0: int, limit: int) -> tuple[IntArray, IntArr
         while links[members[-1]]:
             members.append(targets[members[-1]])
         chain = np.asarray(members, np.int64)
-    cand, end, wide = cand[chain], end[chain], tl[chain] == 24
-    chars, high_ok = _time_chars(arr, cand, wide)
-    ok = ((chars >= _TIME_LOW) & (chars <= _TIME_HIGH)).all(axis=1) & high_ok & (end <= limit)
+    cand, end = cand[chain], end[chain]
+    ms, ok = _chain_times(arr, cand, int(arr[p0 + 3]))
+    ok &= end <= limit
     if not ok.all():
         k = int(np.argmin(ok))
-        cand, end, chars = cand[:k], end[:k], chars[:k]
-    return cand, end, _elapsed_of(chars)
+        cand, end, ms = cand[:k], end[:k], ms[:k]
+    return cand, end, ms
+
+
+def _chain_times(arr: ByteArray, at: IntArray, tl: int) -> tuple[IntArray, BoolArray]:
+    """Elapsed ms in the ``tl``-byte time strings of the records at ``at``, and which are valid.
+
+    ASCII digits (the usual case) are checked as bytes. Other strings are decoded to code points
+    with numpy where their layout is fixed: UTF-16BE without surrogates (24 bytes), and UTF-8
+    whose digits all take ``w`` bytes (``3 + 9 w``: 21, 30 or 39 bytes). Any other string is not
+    valid here; the exact loop reads it (:func:`_parse_time`).
+    """
+    if tl in (12, 24):
+        chars, high_ok = _time_chars(arr, at, np.full(len(at), tl == 24))
+        ok = ((chars >= _TIME_LOW) & (chars <= _TIME_HIGH)).all(axis=1) & high_ok
+        if ok.all():
+            return _elapsed_of(chars), ok
+    codes = _code_points(arr, at, tl, chars if tl == 24 else None)
+    if codes is None:
+        return np.zeros(len(at), np.int64), np.zeros(len(at), np.bool_)
+    ok = (codes[:, 2] == ord(":")) & (codes[:, 5] == ord(":")) & (codes[:, 8] == ord("."))
+    digits = _decimal_values(codes[:, _DIGIT_AT])
+    ok &= (digits >= 0).all(axis=1) & (digits[:, 2] <= 5) & (digits[:, 4] <= 5)
+    return np.where(ok, digits @ _DIGIT_MS, 0).astype(np.int64), ok
+
+
+# UTF-8 lead bytes of a w-byte sequence: (mask, value after masking, payload bits, smallest code).
+_UTF8_LEAD: Final = {
+    2: (0xE0, 0xC0, 0x1F, 0x80),
+    3: (0xF0, 0xE0, 0x0F, 0x800),
+    4: (0xF8, 0xF0, 0x07, 0x10000),
+}
+
+
+def _code_points(arr: ByteArray, at: IntArray, tl: int, low: ByteArray | None = None) -> IntArray | None:
+    """The 12 code points of each ``tl``-byte time string at ``at + 4``, -1 where not decodable.
+
+    None when ``tl`` is no fixed layout (see :func:`_chain_times`). ``low``: the low bytes of
+    24-byte strings, when the caller has them already.
+    """
+    rows = (at + 4)[:, None]
+    if tl == 24:  # UTF-16BE, one code unit per character
+        if low is None:
+            low = arr[rows + np.arange(1, 24, 2)]
+        high = arr[rows + np.arange(0, 24, 2)].astype(np.int64)
+        codes: IntArray = (high << 8) | low
+        codes[(codes >= 0xD800) & (codes <= 0xDFFF)] = -1
+        return codes
+    if tl == 12:  # UTF-8 of ASCII characters only
+        codes = arr[rows + np.arange(12)].astype(np.int64)
+        codes[codes >= 0x80] = -1
+        return codes
+    width, rest = divmod(tl - 3, 9)
+    if rest or width not in _UTF8_LEAD:
+        return None
+    sizes = np.array([width, width, 1] * 3 + [width] * 3)
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+    codes = arr[rows + starts].astype(np.int64)  # separators (ASCII) and the digits' lead bytes
+    codes[codes >= 0x80] = -1
+    digit_at = rows + starts[_DIGIT_AT]
+    mask, lead, bits, smallest = _UTF8_LEAD[width]
+    first = arr[digit_at].astype(np.int64)
+    good = (first & mask) == lead
+    code = first & bits
+    for j in range(1, width):
+        more = arr[digit_at + j].astype(np.int64)
+        good &= (more & 0xC0) == 0x80
+        code = (code << 6) | (more & 0x3F)
+    good &= (code >= smallest) & (code <= 0x10FFFF) & ((code < 0xD800) | (code > 0xDFFF))
+    codes[:, _DIGIT_AT] = np.where(good, code, -1)
+    return codes
+
+
+def _decimal_values(codes: IntArray) -> IntArray:
+    """The decimal digit value of each code point (any script: ``str.isdecimal``), -1 for none."""
+    if codes.size:
+        # Usually all are digits of one script: Unicode assigns decimal digits in runs of ten,
+        # 0 to 9 in order, so they lie within nine of that script's zero.
+        first = int(codes.flat[0])
+        zero = first - _digit_value(first)
+        if zero <= first:
+            values = codes - zero
+            if ((values >= 0) & (values <= 9)).all():
+                return values
+    found, where = np.unique(codes, return_inverse=True)
+    table = np.array([_digit_value(c) for c in found.tolist()], np.int64)
+    return table[where].reshape(codes.shape)
+
+
+def _digit_value(code: int) -> int:
+    return unicodedata.decimal(chr(code), -1) if 0 <= code <= 0x10FFFF else -1
+
+
+def _parse_time(raw: bytes) -> int | None:
+    """Milliseconds in one record's time string ``hh:mm:ss.zzz``, or None when it is malformed.
+
+    The string is UTF-16BE or UTF-8 (whichever reads as a time: no string reads as one in
+    both), its digits any Unicode decimal digits, its separators ASCII.
+    """
+    for encoding in ("utf-16-be", "utf-8"):
+        try:
+            text = raw.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+        if len(text) != 12 or any(text[i] != sep for i, sep in _SEPARATORS):
+            continue
+        digits = [unicodedata.decimal(text[i], -1) for i in _DIGIT_POSITIONS]
+        if min(digits) < 0 or digits[2] > 5 or digits[4] > 5:
+            continue
+        return int(sum(d * w for d, w in zip(digits, _DIGIT_WEIGHTS, strict=True)))
+    return None
+
+
+def _shown(raw: bytes) -> str:
+    """A malformed time string for a message: as text where it decodes to printable text."""
+    for encoding in ("utf-16-be", "utf-8"):
+        try:
+            text = raw.decode(encoding)
+        except UnicodeDecodeError:
+            continue
+        if text.isprintable():
+            return repr(text)
+    return repr(raw)
 
 
 def _candidates(arr: ByteArray) -> tuple[IntArray, IntArray, BoolArray]:
