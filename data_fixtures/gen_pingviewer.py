@@ -48,6 +48,7 @@ THIRD_PARTY = "data_fixtures/pingviewer-utf8-20251231-235959500.bin"
 PERSIAN = "data_fixtures/pingviewer-fa-20260612-143015250.bin"
 PERSIAN_UTF8 = "data_fixtures/pingviewer-fa-utf8-20260612-150000000.bin"
 PERSIAN_ZERO = "\u06f0"  # EXTENDED ARABIC-INDIC DIGIT ZERO: the digits of a Persian-locale Windows
+RESECTORED = "data_fixtures/pingviewer-resectored-20260614-091500000.bin"
 
 
 # -- the Qt container --------------------------------------------------------------------------
@@ -472,6 +473,58 @@ def persian_log(path: Path, rng: np.random.Generator, encoding: str) -> dict[str
     return facts(path, messages, start_ms, records, local_ns(path.stem[-18:]), encoding, build, PERSIAN_ZERO)
 
 
+def sweep(*ends: int, step: int) -> list[int]:
+    """Gradians from ``ends[0]`` through each of the others in turn, ``step`` apart, mod 400."""
+    out = [ends[0]]
+    for end in ends[1:]:
+        sign = 1 if end > out[-1] else -1
+        out += list(range(out[-1] + sign * step, end + sign, sign * step))
+    return [a % 400 for a in out]
+
+
+def resectored_log(path: Path, rng: np.random.Generator) -> dict[str, object]:
+    """An operator re-commands the sector twice, the second time to a sector behind the head.
+
+    Sector 240..285 (step 3), then at once 200..260 (the head jumps from 285 to 200), then
+    383..417 gradians, i.e. across the device's 0 (step 1, 35 pings a sweep): with the sonar
+    axis at 200 (``zero=200,direction=1,unit=grad``) that sector straddles the +-180 degree
+    seam of the scan convention. The golden facts list each sweep (first and last angle, pings)
+    and where the head jumped.
+    """
+    legs = [
+        sweep(240, 285, 240, 285, step=3),
+        sweep(200, 260, 200, 260, step=3),
+        sweep(383, 417, 383, 417, 383, step=1),
+    ]
+    angles = [a for leg in legs for a in leg]
+    jumps = [len(legs[0]), len(legs[0]) + len(legs[1])]
+    messages: list[Message] = []
+    ms = 40
+    for angle in angles:
+        samples = echoes(angle, 80, rng)
+        ping = {
+            "type": "ping360.device_data",
+            "angle": angle,
+            "n_samples": 80,
+            "samples": samples.tobytes(),
+            "gain_setting": 1,
+            "transmit_frequency": 750,
+            "sample_period": 2222,
+        }
+        messages.append(Message(device_data(angle, samples), ms, ping))
+        ms += 25 + int(rng.integers(0, 3))
+    records, start_ms = cut_records(
+        messages, rng, p_split=0.15, p_join=0.2, forced_splits={6: [3]}, empty_after={2: b""}
+    )
+    build = Build(os_name="Windows 11 Version 23H2", os_version="10.0.22631")
+    blob = header("utf-16-be", build) + b"".join(record(t, d, "utf-16-be") for t, d in records)
+    path.write_bytes(blob)
+    out = facts(path, messages, start_ms, records, local_ns(path.stem[-18:]), "utf-16-be", build)
+    out["mounting"] = "zero=200,direction=1,unit=grad"
+    out["jumps_at_ping"] = jumps
+    return out
+
+
 def generate(root: Path) -> dict[str, dict[str, object]]:
     """Write the Ping Viewer fixtures under ``root / "data_fixtures"``; return their golden facts."""
     rng = np.random.default_rng(20260601)
@@ -482,6 +535,7 @@ def generate(root: Path) -> dict[str, dict[str, object]]:
         THIRD_PARTY: third_party_log(root / THIRD_PARTY, rng),
         PERSIAN: persian_log(root / PERSIAN, rng, "utf-16-be"),
         PERSIAN_UTF8: persian_log(root / PERSIAN_UTF8, rng, "utf-8"),
+        RESECTORED: resectored_log(root / RESECTORED, rng),
     }
 
 

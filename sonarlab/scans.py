@@ -31,6 +31,14 @@ Rules, with ``J = jitter_rad`` and ``Theta = half_angle_rad``:
    ``"gap"``) and starts a new piece: direction tracking starts afresh after it. The default is
    ``max(1 s, 10 x the median ping interval of the first min(1000, n) pings)``, fixed once from
    the start of the stream (which is looked ahead for) so that it does not depend on batching.
+   **Jumps.** A step ``|u[i] - u[i-1]|`` larger than ``2 J + 4 s``, where ``s`` is the largest
+   of the (up to 8) steps before it, is a jump of the head, not a sweep: an operator who
+   re-commands the sector mid-log (a Ping360 going from 285 to 200 gradians at once). It ends
+   the scan before ping ``i`` (reason ``"jump"``) and starts a new piece at ``i``, as a gap does.
+   A step with no step before it (into the stream's second ping), or only steps of zero (a
+   head at rest, whose sweep step is not known), is never a jump.
+   (``2 J``: noise within the jitter cannot make a jump; ``4 s``: missed pings, or a head that
+   repeats each angle, cannot either.)
 5. **Settings.** A lasting change of the pair (``n_samples``, ``range_step_m``; NaN equals NaN)
    ends a scan (reason ``"settings"``). A run of equal settings shorter than
    ``settings_min_pings`` pings is transient and never splits a scan; a boundary is placed at the
@@ -38,10 +46,11 @@ Rules, with ``J = jitter_rad`` and ``Theta = half_angle_rad``:
    non-transient run.
 6. **Reasons and completeness.** The first scan starts with reason ``"log"`` and the last ends
    with ``"log"``. Where several boundaries fall on the same ping, the reason is the first of
-   gap, reversal, wrap, settings. Without ``Theta``, a scan is complete when it starts and ends
-   at a reversal or a wrap. With ``Theta``, each scan keeps only its pings with
+   gap, jump, reversal, wrap, settings. Without ``Theta``, a scan is complete when it starts and
+   ends at a reversal or a wrap. With ``Theta``, each scan keeps only its pings with
    ``|angle_rad| <= Theta`` (plus 1e-9 rad of slack), scans left empty are dropped, and a scan is
-   complete when its kept pings reach ``-Theta + J`` and ``Theta - J``.
+   complete when its kept pings reach ``-Theta + J`` and ``Theta - J``. Either way a scan of one
+   or two (kept) pings is never complete: it is no sweep.
 7. **Direction.** +1 when ``u`` of the scan's last (kept) ping is not below that of its first,
    else -1; a single-ping scan takes the direction of its segment when that direction was
    established by that ping, else +1.
@@ -76,16 +85,15 @@ import numpy.typing as npt
 
 from sonarlab.angles import wrap
 from sonarlab.errors import ConfigError, LogFormatError
+from sonarlab.scantable import scan_table, scanning_mode
 from sonarlab.types import PingBatch, ProfileBatch, Scan
 
 if TYPE_CHECKING:
     from collections.abc import Callable, Iterable, Iterator
 
-    import pandas as pd
-
     from sonarlab.types import AngleUnit, BoundaryReason
 
-__all__ = ["ScanSpan", "assemble_scans", "scan_spans", "scan_table"]
+__all__ = ["ScanSpan", "assemble_scans", "scan_spans", "scan_table", "scanning_mode"]
 
 _TWO_PI: Final = 2.0 * math.pi
 _ANGLE_SLACK_RAD: Final = 1e-9
@@ -97,7 +105,11 @@ _WINDOW_PINGS: Final = 128
 """First window of the search for the next reversal; it doubles while nothing is found."""
 _STEP_PINGS = 64
 """Pings to gather before running the detectors again (amortizes their per-call overhead)."""
-_PRIORITY: Final[dict[BoundaryReason, int]] = {"gap": 4, "reversal": 3, "wrap": 2, "settings": 1}
+_PRIORITY: Final[dict[BoundaryReason, int]] = {"gap": 5, "jump": 4, "reversal": 3, "wrap": 2, "settings": 1}
+_JUMP_WINDOW: Final = 8
+"""Steps before a step that set its jump threshold (rule 4)."""
+_JUMP_STEPS: Final = 4.0
+_MIN_COMPLETE_PINGS: Final = 3
 _SWEEP_REASONS: Final[frozenset[BoundaryReason]] = frozenset({"reversal", "wrap"})
 
 _NO_SPAN: Final = (math.inf, -math.inf)
@@ -265,64 +277,6 @@ def _assembler(
         settings_min_pings=settings_min_pings,
         max_lookahead_pings=max_lookahead_pings,
         gather=gather,
-    )
-
-
-def scan_table(scans: Iterable[Scan]) -> pd.DataFrame:
-    """One row per scan, for listing and export (the ``sonarlab scans`` table).
-
-    Args:
-        scans: Scans, as from :func:`assemble_scans`; consumed.
-
-    Returns:
-        A frame with columns ``index``, ``t_start_ns``, ``t_end_ns`` (int64, ns since the Unix
-        epoch), ``n_pings``, ``angle_min_deg`` and ``angle_max_deg`` (the extent of the scan's
-        ``angle_rad``, in degrees), ``direction`` (+1/-1), ``complete``, ``start_reason`` and
-        ``end_reason``; no rows when there are no scans.
-    """
-    import pandas as pd  # noqa: PLC0415 - pandas is loaded only for tables
-
-    rows = [
-        (
-            s.index,
-            s.t_start_ns,
-            s.t_end_ns,
-            s.n_pings,
-            math.degrees(float(s.pings.angle_rad.min())),
-            math.degrees(float(s.pings.angle_rad.max())),
-            s.direction,
-            s.complete,
-            s.start_reason,
-            s.end_reason,
-        )
-        for s in scans
-    ]
-    columns = [
-        "index",
-        "t_start_ns",
-        "t_end_ns",
-        "n_pings",
-        "angle_min_deg",
-        "angle_max_deg",
-        "direction",
-        "complete",
-        "start_reason",
-        "end_reason",
-    ]
-    table = pd.DataFrame(rows, columns=columns)
-    return table.astype(
-        {
-            "index": np.int64,
-            "t_start_ns": np.int64,
-            "t_end_ns": np.int64,
-            "n_pings": np.int64,
-            "angle_min_deg": np.float64,
-            "angle_max_deg": np.float64,
-            "direction": np.int64,
-            "complete": bool,
-            "start_reason": str,
-            "end_reason": str,
-        }
     )
 
 
@@ -871,15 +825,34 @@ class _Assembler:
         b = self._cols.base
         t = self._cols.t.used[first - 1 - b : target - b]
         gaps = (np.flatnonzero(np.diff(t) > self._gap_ns) + first).tolist()
+        jumps = self._jumps(first, target)
+        for g in gaps:
+            self._add(g, "gap")
+        for j in jumps:
+            self._add(j, "jump")
         self._settings.advance(lo, target)
         cur = first
-        for g in gaps:
+        for g in sorted({*gaps, *jumps}):  # each starts a new piece
             self._motion.advance(cur, g)
             self._motion.start_piece(g)
-            self._add(g, "gap")
             cur = g + 1
         self._motion.advance(cur, target)
         self._done = target
+
+    def _jumps(self, first: int, target: int) -> list[int]:
+        """Rule 4's jumps: the pings among ``first .. target - 1`` (``first >= 1``) a jump leads to."""
+        lo = max(first - _JUMP_WINDOW - 1, 0)
+        b = self._cols.base
+        steps = np.abs(np.diff(self._cols.u.used[lo - b : target - b]))  # steps[j]: into ping lo + 1 + j
+        at = first - lo - 1
+        n = steps.shape[0]
+        # padded[i] = steps[i - W]: the W steps before steps[j] are padded[j : j + W].
+        padded = np.concatenate((np.full(_JUMP_WINDOW, -np.inf), steps))
+        before = padded[at:n].copy()
+        for k in range(1, _JUMP_WINDOW):
+            np.maximum(before, padded[at + k : n + k], out=before)
+        jump = (steps[at:] > 2.0 * self._jitter + _JUMP_STEPS * before) & (before > 0.0)
+        return (np.flatnonzero(jump) + first).tolist()
 
     def _emit_settled(self, frontier: int) -> Iterator[ScanSpan]:
         start = self._start
@@ -895,7 +868,7 @@ class _Assembler:
         while self._batches and self._batches[0][0] + len(self._batches[0][1]) <= start:
             self._batches.popleft()
         self._motion.forget_before(start)
-        self._cols.trim(max(0, min(start, self._done - 1)))
+        self._cols.trim(max(0, min(start, self._done - 1 - _JUMP_WINDOW)))
 
     def _emit(self, last: int, end_reason: BoundaryReason) -> Iterator[ScanSpan]:
         """Yield the span of the scan of pings ``_start .. last`` (unless cropped to nothing); move on."""
@@ -918,6 +891,7 @@ class _Assembler:
                 kept.min() <= -self._half + self._jitter and kept.max() >= self._half - self._jitter
             )
             keep += first
+        complete = complete and count >= _MIN_COMPLETE_PINGS
         direction: Literal[1, -1]
         if count == 1:
             direction = self._motion.direction_at(lo)
@@ -984,17 +958,3 @@ def _default_gap_ns(t_ns: npt.NDArray[np.int64]) -> int:
 def _backwards(before_ns: int, after_ns: int, index: int) -> LogFormatError:
     msg = f"ping times go backwards at t_ns={after_ns} (ping {index} of the stream), after t_ns={before_ns}"
     return LogFormatError(msg, hint="sonarlab needs pings in time order: sort the log first")
-
-
-def scanning_mode(table: pd.DataFrame) -> Literal["sector", "continuous", "unknown"]:
-    """How the head moved, from a :func:`scan_table`.
-
-    ``continuous`` if any scan ended at a wrap (360° one way), else ``sector`` if any ended at a
-    reversal, else ``unknown`` (less than a sweep).
-    """
-    reasons = set(table["end_reason"]) | set(table["start_reason"]) if len(table) else set()
-    if "wrap" in reasons:
-        return "continuous"
-    if "reversal" in reasons:
-        return "sector"
-    return "unknown"

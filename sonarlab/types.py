@@ -42,8 +42,9 @@ TimeSource = Literal["header", "log", "synthesized"]
 """Where ``t_ns`` came from: the message header stamp, the log's receive time, or a ping rate."""
 ProblemKind = Literal["truncated", "corrupt", "skipped"]
 LogFormat = Literal["csv", "mcap", "rosbag1", "rosbag2", "pingviewer", "parquet"]
-BoundaryReason = Literal["log", "reversal", "wrap", "gap", "settings"]
-"""Why a scan starts or ends: log start/end, sweep reversal, turn wrap, time gap, settings change."""
+BoundaryReason = Literal["log", "reversal", "wrap", "gap", "jump", "settings"]
+"""Why a scan starts or ends: log start/end, sweep reversal, turn wrap, time gap, a jump of the head
+(the sector re-commanded), settings change."""
 BadRowPolicy = Literal["raise", "skip"]
 
 ANGLE_UNITS: tuple[AngleUnit, ...] = get_args(AngleUnit)

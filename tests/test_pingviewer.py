@@ -41,6 +41,9 @@ OFFICIAL = ROOT / gen.OFFICIAL
 THIRD_PARTY = ROOT / gen.THIRD_PARTY
 PERSIAN = ROOT / gen.PERSIAN
 FIXTURES = [gen.OFFICIAL, gen.THIRD_PARTY, gen.PERSIAN, gen.PERSIAN_UTF8]
+"""The fixtures every reader test runs over (damage, truncation, block sizes...)."""
+ALL_FIXTURES = [*FIXTURES, gen.RESECTORED]
+"""And those read against their golden facts and brping's parser only."""
 T0_OFFICIAL = 1_780_308_000_000_000_000  # 2026-06-01T10:00:00 (the name's local time, read as UTC)
 
 
@@ -142,7 +145,7 @@ def reference(blob: bytes) -> Reference:
     return Reference(header_end, tuple(records), tuple(messages))
 
 
-REFERENCES = {name: reference((ROOT / name).read_bytes()) for name in FIXTURES}
+REFERENCES = {name: reference((ROOT / name).read_bytes()) for name in ALL_FIXTURES}
 
 
 # -- helpers ------------------------------------------------------------------------------------
@@ -221,7 +224,7 @@ def expected_skips(ref: Reference, upto: int | None = None) -> dict[str, int]:
     return out
 
 
-FULL = {name: read_quietly(ROOT / name)[0] for name in FIXTURES}
+FULL = {name: read_quietly(ROOT / name)[0] for name in ALL_FIXTURES}
 
 
 def golden_list(name: str, key: str) -> list[int]:
@@ -249,12 +252,12 @@ def test_fixtures_are_not_stale(tmp_path: Path) -> None:
 
 
 def test_fixture_names_follow_the_convention() -> None:
-    for name in FIXTURES:
+    for name in ALL_FIXTURES:
         assert Path(name).name.startswith("pingviewer-")
         assert pv.start_time_from_name(name) is not None
 
 
-@pytest.mark.parametrize("name", FIXTURES)
+@pytest.mark.parametrize("name", ALL_FIXTURES)
 def test_fixture_reads_as_its_golden_facts(name: str) -> None:
     facts = GOLDEN[name]
     got = read(ROOT / name)
@@ -280,7 +283,7 @@ def test_fixture_reads_as_its_golden_facts(name: str) -> None:
     assert digest == facts["samples_sha256"]
     np.testing.assert_array_equal(batch.angle_rad, apply_mounting(batch.raw_angle, "grad", sl.Mounting()))
     # The non-ping messages are counted and skipped, one problem per message id, nothing else.
-    assert set(kinds(got.problems)) == {"skipped"}
+    assert set(kinds(got.problems)) <= {"skipped"}
     assert skipped_counts(got.problems) == facts["skipped"]
     info = got.info
     assert info.format == "pingviewer"
@@ -319,7 +322,7 @@ def test_info_calls_the_ping_stream_sonar() -> None:
     assert "pings        48" in out
 
 
-@pytest.mark.parametrize("name", FIXTURES)
+@pytest.mark.parametrize("name", ALL_FIXTURES)
 def test_fixture_agrees_with_brpings_own_parser(name: str) -> None:
     ref = REFERENCES[name]
     batch, problems = read_quietly(ROOT / name)

@@ -6,21 +6,26 @@ hypothesis properties: batch-split invariance and independence of the mounting.
 
 from __future__ import annotations
 
+import io
 import itertools
+import json
 import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import sonarlab.scans as scans_mod
+from sonarlab import open_log
 from sonarlab.angles import wrap
 from sonarlab.errors import ConfigError, LogFormatError
 from sonarlab.scans import assemble_scans, scan_spans, scan_table
+from sonarlab.scantable import angle_span_deg
 from sonarlab.types import PingBatch, Scan
+from tests.conftest import EXPORT, ROOT, run_cli
 
 if TYPE_CHECKING:
     from collections.abc import Iterator, Sequence
@@ -434,6 +439,9 @@ def test_scan_table_has_one_row_per_scan() -> None:
         "t_start_ns",
         "t_end_ns",
         "n_pings",
+        "angle_start_deg",
+        "angle_end_deg",
+        "angle_width_deg",
         "angle_min_deg",
         "angle_max_deg",
         "direction",
@@ -447,12 +455,190 @@ def test_scan_table_has_one_row_per_scan() -> None:
     assert table["n_pings"].tolist() == [31, 60, 40]
     np.testing.assert_allclose(table["angle_min_deg"], [0, -30, -29])
     np.testing.assert_allclose(table["angle_max_deg"], [30, 29, 10])
+    np.testing.assert_allclose(table["angle_start_deg"], [0, -30, -29])  # away from the seam: the same
+    np.testing.assert_allclose(table["angle_end_deg"], [30, 29, 10])
+    np.testing.assert_allclose(table["angle_width_deg"], [30, 59, 39])
     assert table["direction"].tolist() == [1, -1, 1]
     assert table["complete"].tolist() == [False, True, False]
     assert table["end_reason"].tolist() == ["reversal", "reversal", "log"]
     empty = scan_table([])
     assert empty.empty
     assert list(empty.columns) == list(table.columns)
+
+
+# --------------------------------------------------------------------------------------------
+# Real sweeps: re-commanded sectors, short scans, the +-180 degree seam
+
+
+def grad_pings(grad: npt.ArrayLike) -> PingBatch:
+    """Ping360 pings at raw angles in gradians, mounted with the sonar axis at 200."""
+    raw = np.asarray(grad, np.float64)
+    return make_pings(raw, angle_rad=wrap(np.radians((raw - 200.0) * 0.9)))
+
+
+def test_a_re_commanded_sector_ends_the_scan_with_a_jump() -> None:
+    """The operator moves the sector mid-log: the head goes from 285 straight to 200 gradians."""
+    first = sweeps(240, 285, 240, 285, step=3)
+    second = sweeps(200, 260, 200, 230, step=3)
+    scans = list(assemble_scans([grad_pings(np.concatenate([first, second]))]))
+    got = [(s.n_pings, s.start_reason, s.end_reason, s.complete) for s in scans]
+    assert got == [
+        (16, "log", "reversal", False),
+        (15, "reversal", "reversal", True),
+        (15, "reversal", "jump", False),  # it may have been cut short: not known to be whole
+        (21, "jump", "reversal", False),  # starts where the operator put the head
+        (20, "reversal", "reversal", True),
+        (10, "reversal", "log", False),
+    ]
+    assert scans[2].pings.raw_angle[-1] == 285
+    assert scans[3].pings.raw_angle[0] == 200
+
+
+def test_a_jump_within_a_sweep_is_a_jump_too() -> None:
+    deg = np.concatenate([np.arange(-30.0, 10.0), np.arange(40.0, 60.0)])  # 9 -> 40: a jump forward
+    scans = list(assemble_scans([make_pings(deg)]))
+    assert [(s.n_pings, s.start_reason, s.end_reason) for s in scans] == [
+        (40, "log", "jump"),
+        (20, "jump", "log"),
+    ]
+
+
+@pytest.mark.parametrize(
+    ("deg", "noise"),
+    [
+        (np.arange(0.0, 60.0, 0.9), 0.9),  # noise up to the jitter on each step
+        (np.repeat(np.arange(0.0, 90.0, 4.5), 3), 0.0),  # each angle pinged three times
+        (np.concatenate([np.arange(0.0, 20.0, 1.0), np.arange(20.0, 80.0, 3.0)]), 0.0),  # a faster step
+        (np.concatenate([np.arange(0.0, 30.0, 1.0), np.arange(32.0, 60.0, 1.0)]), 0.0),  # one ping missed
+    ],
+)
+def test_steps_jitter_dwell_and_missed_pings_are_no_jumps(deg: FloatArray, noise: float) -> None:
+    rng = np.random.default_rng(3)
+    noisy = deg + noise * rng.uniform(-1, 1, deg.shape[0])
+    (scan,) = assemble_scans([make_pings(noisy)])
+    assert scan.n_pings == deg.shape[0]
+
+
+def test_a_scan_of_one_or_two_pings_is_never_complete() -> None:
+    # Up to 30, back 3 and 6 degrees (two pings), up again: a two-ping scan between reversals.
+    deg = np.concatenate(
+        [np.arange(0.0, 31.0), [27.0, 24.0], np.arange(27.0, 60.0, 3.0), np.arange(57.0, 20.0, -3.0)]
+    )
+    scans = list(assemble_scans([make_pings(deg)]))
+    short = [s for s in scans if s.n_pings <= 2]
+    assert [(s.n_pings, s.start_reason, s.end_reason) for s in short] == [(2, "reversal", "reversal")]
+    assert not short[0].complete
+    assert [s.complete for s in scans] == [False, False, True, False]
+    # Cropped to the sector, a scan left with two pings is no sweep either.
+    cropped = list(assemble_scans([make_pings(deg)], math.radians(25.5)))
+    assert all(not s.complete for s in cropped if s.n_pings <= 2)
+
+
+def seam_sweeps(n_sweeps: int) -> FloatArray:
+    """Sweeps of 35 pings across the +-180 degree seam: 163.8 .. 180 .. -165.6 degrees, 0.9 apart."""
+    one = 163.8 + 0.9 * np.arange(35)
+    out = [one if k % 2 == 0 else one[::-1] for k in range(n_sweeps)]
+    return np.concatenate([out[0], *(o[1:] for o in out[1:])])
+
+
+def test_a_sector_across_the_seam_is_one_scan_per_sweep_spanning_the_seam() -> None:
+    deg = seam_sweeps(4)
+    scans = list(assemble_scans([make_pings(deg)]))  # make_pings wraps the angles into [-180, 180)
+    assert [s.n_pings for s in scans] == [35, 34, 34, 34]
+    assert [s.end_reason for s in scans] == ["reversal", "reversal", "reversal", "log"]
+    table = scan_table(scans)
+    np.testing.assert_allclose(table["angle_start_deg"], [163.8, 163.8, 164.7, 163.8], atol=1e-9)
+    np.testing.assert_allclose(table["angle_end_deg"], [-165.6, -166.5, -165.6, -166.5], atol=1e-9)
+    np.testing.assert_allclose(table["angle_width_deg"], [30.6, 29.7, 29.7, 29.7], atol=1e-9)
+    # The wrapped extremes alone would span nearly the whole circle.
+    assert table["angle_min_deg"].tolist()[0] == pytest.approx(-180.0, abs=0.01)
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    centre=st.floats(-180, 180),
+    width=st.floats(0.0, 300.0),
+    n=st.integers(1, 80),
+    backwards=st.booleans(),
+)
+def test_the_span_of_a_sweep_is_where_it_went(centre: float, width: float, n: int, backwards: bool) -> None:
+    """Any sweep, anywhere on the circle: start + width reaches end, all angles on the way."""
+    assume(n == 1 or width / (n - 1) < 179.0)  # consecutive pings less than half a turn apart
+    unwrapped = centre - width / 2 + width * np.linspace(0.0, 1.0, n)
+    if backwards:
+        unwrapped = unwrapped[::-1]
+    start, end, span = angle_span_deg(np.radians(unwrapped))
+    assert span == pytest.approx(width if n > 1 else 0.0, abs=1e-7)
+    assert -180.0 <= start < 180.0
+    assert -180.0 <= end < 180.0
+    assert math.remainder(start + span - end, 360.0) == pytest.approx(0.0, abs=1e-7)
+    on_the_way = (unwrapped - start) % 360.0  # from start towards starboard
+    assert ((on_the_way <= span + 1e-7) | (on_the_way >= 360.0 - 1e-7)).all()
+
+
+# --------------------------------------------------------------------------------------------
+# The same traits in a Ping Viewer log (data_fixtures/gen_pingviewer.py), and sonarlab scans
+
+RESECTORED = ROOT / "data_fixtures" / "pingviewer-resectored-20260614-091500000.bin"
+RESECTORED_FACTS = json.loads(
+    (ROOT / "data_fixtures" / "pingviewer-golden.json").read_text(encoding="utf-8")
+)["data_fixtures/pingviewer-resectored-20260614-091500000.bin"]
+
+
+def test_a_log_whose_sector_is_re_commanded_splits_at_the_jumps_and_spans_the_seam() -> None:
+    log = open_log(RESECTORED, mounting=RESECTORED_FACTS["mounting"])
+    scans = list(assemble_scans(log.pings()))
+    raw = np.concatenate([s.pings.raw_angle for s in scans])
+    assert raw.tolist() == RESECTORED_FACTS["raw_angle"]
+    starts = np.cumsum([0] + [s.n_pings for s in scans])[:-1].tolist()
+    jumps = RESECTORED_FACTS["jumps_at_ping"]
+    assert [starts[i] for i, s in enumerate(scans) if s.start_reason == "jump"] == jumps
+    assert [s.end_reason for s in scans].count("jump") == len(jumps)
+    assert all(not s.complete for s in scans if s.n_pings <= 2 or "jump" in (s.start_reason, s.end_reason))
+    assert min(s.n_pings for s in scans) >= 15  # no one-ping scan at the jumps
+    seam = scan_table(scans).iloc[-4:]  # the sector behind the head: raw 383..417 (0..17) gradians
+    assert seam["n_pings"].tolist() == [35, 34, 34, 34]
+    assert seam["angle_start_deg"].round(6).tolist() == [164.7, 164.7, 165.6, 164.7]
+    assert seam["angle_end_deg"].round(6).tolist() == [-164.7, -165.6, -164.7, -165.6]
+    assert seam["angle_width_deg"].round(6).tolist() == [30.6, 29.7, 29.7, 29.7]
+
+
+def test_sonarlab_scans_prints_the_span_and_the_jumps() -> None:
+    out = run_cli("scans", str(RESECTORED), "--mounting", RESECTORED_FACTS["mounting"])
+    rows = [ln.split() for ln in out.splitlines()[1:-1]]
+    assert [r[-1] for r in rows].count("jump") == 2
+    seam = [ln for ln in out.splitlines() if "164.70 .." in ln]
+    assert "164.70 .. -164.70     30.60" in seam[0]
+    assert "-180.00" not in out
+
+
+@pytest.mark.parametrize("fmt", ["csv", "json"])
+def test_sonarlab_scans_writes_angles_to_a_millionth_of_a_degree(fmt: str) -> None:
+    mapping = [
+        "--map",
+        "angle=Angle (gradian)",
+        "--map",
+        "intensities=Intensity Value *",
+        "--map",
+        "ping_rate_hz=25",
+    ]
+    out = run_cli(
+        "scans", str(EXPORT), *mapping, "--mounting", "zero=200,direction=1,unit=grad", "--format", fmt
+    )
+    if fmt == "csv":
+        import pandas as pd
+
+        table = pd.read_csv(io.StringIO(out))
+        cells = [c for line in out.splitlines()[1:] for c in line.split(",")]
+    else:
+        records = json.loads(out)
+        table = None
+        cells = [str(r[k]) for r in records for k in r if k.startswith("angle_")]
+    floats = [c for c in cells if "." in c]
+    assert floats
+    assert all(len(c.split(".")[1]) <= 6 for c in floats), [c for c in floats if len(c.split(".")[1]) > 6]
+    last = json.loads(out)[-1] if fmt == "json" else table.iloc[-1]  # type: ignore[union-attr]
+    assert last["angle_end_deg"] == -3.6  # (396 - 200) * 0.9 - 180, not -3.600000000000005
 
 
 # --------------------------------------------------------------------------------------------
@@ -604,7 +790,7 @@ def test_bad_options_are_refused_at_the_call(options: dict[str, float], message:
 # --------------------------------------------------------------------------------------------
 # A per-ping reference implementation of the rules (no look-ahead bound, Theta = None)
 
-_RANK = {"gap": 4, "reversal": 3, "wrap": 2, "settings": 1}
+_RANK = {"gap": 5, "jump": 4, "reversal": 3, "wrap": 2, "settings": 1}
 
 
 def reference(
@@ -631,10 +817,20 @@ def reference(
 
     # segments: [stats start, first member, last member, direction, direction known from]
     segments: list[list[int]] = []
-    starts = [0] + [i for i in range(1, n) if t[i] - t[i - 1] > max_gap_ns]
+    gaps = {i for i in range(1, n) if t[i] - t[i - 1] > max_gap_ns}
+    steps = [abs(u[i] - u[i - 1]) for i in range(1, n)]  # steps[i - 1]: into ping i
+    jumps = {
+        i
+        for i in range(2, n)
+        if (before := max(steps[max(0, i - 9) : i - 1])) > 0  # the 8 before
+        and steps[i - 1] > 2 * jitter_rad + 4 * before
+    }
+    starts = [0, *sorted(gaps | jumps)]
     for p0, p1 in zip(starts, [*starts[1:], n], strict=True):
-        if p0 > 0:
+        if p0 in gaps:
             cut(p0, "gap")
+        if p0 in jumps:
+            cut(p0, "jump")
         seg = [p0, p0, p1 - 1, 0, p1]
         segments.append(seg)
         direction, hi, lo, ext, ext_at = 0, u[p0], u[p0], u[p0], p0
@@ -699,7 +895,7 @@ def reference(
         f, e = bounds[j], bounds[j + 1] - 1
         d = direction_of(f) if f == e else (1 if u[e] - u[f] >= 0 else -1)
         sweep = {"reversal", "wrap"}
-        complete = whys[j] in sweep and whys[j + 1] in sweep
+        complete = whys[j] in sweep and whys[j + 1] in sweep and e - f + 1 >= 3
         out.append((t[f], t[e], e - f + 1, d, complete, whys[j], whys[j + 1]))
     return out
 

@@ -280,15 +280,20 @@ def scans(
     fmt: str,
     **options: Any,
 ) -> None:
-    """List a log's scans: index, start, end, pings, angle range, direction, complete.
+    """List a log's scans: index, start, end, pings, angles swept, direction, complete, why it ended.
 
-    Angles are in degrees in the scan convention (0 = sonar axis, + = starboard).
+    Angles are in degrees in the scan convention (0 = sonar axis, + = starboard). A scan's angles
+    are the span it sweeps, from its port end to its starboard end, with its width: a sector
+    across the +-180 seam reads "177.30 .. -177.00" (5.70 wide). CSV and JSON give each angle to
+    1e-6 degree.
 
     \b
-    Example:
+    Examples:
       sonarlab scans dive.csv --half-angle 30 --mounting zero=200,direction=1,unit=grad
+      sonarlab scans dive.csv --format csv > scans.csv
     """
     from sonarlab.scans import assemble_scans, scan_table  # noqa: PLC0415
+    from sonarlab.scantable import ANGLE_DECIMALS  # noqa: PLC0415
 
     opened = open_from(ctx, log, **options)
     table = scan_table(
@@ -299,10 +304,12 @@ def scans(
             max_gap_ns=None if max_gap is None else round(max_gap * 1e9),
         )
     )
+    angles = [c for c in table.columns if c.startswith("angle_")]
     if fmt == "csv":
-        click.echo(table.to_csv(index=False), nl=False)
+        click.echo(table.round(dict.fromkeys(angles, ANGLE_DECIMALS)).to_csv(index=False), nl=False)
     elif fmt == "json":
-        click.echo(table.to_json(orient="records", indent=2))
+        rounded = table.round(dict.fromkeys(angles, ANGLE_DECIMALS))
+        click.echo(rounded.to_json(orient="records", indent=2))
     elif table.empty:
         click.echo("no scans: the log holds no pings")
     else:
@@ -311,11 +318,24 @@ def scans(
             end=[iso_time(t) for t in table["t_end_ns"]],
             angles_deg=[
                 f"{a:7.2f} .. {b:7.2f}"
-                for a, b in zip(table["angle_min_deg"], table["angle_max_deg"], strict=True)
+                for a, b in zip(table["angle_start_deg"], table["angle_end_deg"], strict=True)
             ],
+            width_deg=[f"{w:6.2f}" for w in table["angle_width_deg"]],
             direction=["+1 (to stbd)" if d > 0 else "-1 (to port)" for d in table["direction"]],
             complete=["yes" if c else "no" for c in table["complete"]],
-        )[["index", "start", "end", "n_pings", "angles_deg", "direction", "complete", "end_reason"]]
+        )[
+            [
+                "index",
+                "start",
+                "end",
+                "n_pings",
+                "angles_deg",
+                "width_deg",
+                "direction",
+                "complete",
+                "end_reason",
+            ]
+        ]
         click.echo(shown.to_string(index=False))
         done = int(table["complete"].sum())
         click.echo(f"{len(table)} scans, {done} complete")
