@@ -137,7 +137,7 @@ def generate(root: Path) -> dict[str, dict[str, object]]:
 
 def generate_all(root: Path) -> None:
     """Every fixture of every format: CSV here, the containers in their gen_* modules."""
-    from data_fixtures import gen_mcap, gen_pingviewer, gen_rosbag  # noqa: PLC0415
+    from data_fixtures import gen_custom, gen_mcap, gen_pingviewer, gen_rosbag  # noqa: PLC0415
 
     for name, fact in generate(root).items():
         print(f"{name}: {fact}")
@@ -145,7 +145,7 @@ def generate_all(root: Path) -> None:
     (root / "data_fixtures" / "pingviewer-golden.json").write_text(
         json.dumps(viewer, indent=1, ensure_ascii=False) + "\n", encoding="utf-8"
     )
-    for facts in (viewer, gen_mcap.generate(root), gen_rosbag.generate(root)):
+    for facts in (viewer, gen_mcap.generate(root), gen_rosbag.generate(root), gen_custom.generate(root)):
         for name, fact in facts.items():
             print(f"{name}: {fact.get('n_pings')} pings")
 

@@ -15,27 +15,73 @@ A ``sonarlab.toml`` holds a ``[mapping]`` table (see :class:`sonarlab.types.Fiel
     unit = "grad"
 
 Options given on the command line win over the file.
+
+``mapping="auto"`` (``--map auto`` on the command line) asks for the mapping that
+:mod:`sonarlab.io.suggest` finds for a message type sonarlab has no adapter for (``sonarlab map``
+shows it and the evidence); it is :class:`AutoMapping`, and keys given beside it win over the
+suggestion's. It is never applied unless asked for.
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
+from collections.abc import Callable
 from collections.abc import Mapping as MappingABC
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, cast, get_args
+from typing import Any, Final, cast, get_args
 
 from sonarlab.errors import ConfigError, MappingError
 from sonarlab.types import ANGLE_UNITS, TIME_UNITS, BadRowPolicy, FieldMapping, Mounting
 
 __all__ = [
+    "AUTO",
+    "AutoMapping",
     "Settings",
     "load_settings",
     "parse_key_values",
     "parse_mapping",
     "parse_mounting",
 ]
+
+AUTO: Final = "auto"
+"""The mapping value (``mapping="auto"``, ``--map auto``) that asks for the suggested mapping."""
+
+
+@dataclass(frozen=True, slots=True)
+class AutoMapping(FieldMapping):
+    """A mapping to be suggested from the log (``mapping="auto"``, ``--map auto``).
+
+    Its :class:`~sonarlab.types.FieldMapping` keys are those the user gave beside ``auto``; they
+    win over the suggestion's. A reader that finds no adapter for its sonar topic applies the
+    suggestion of :func:`sonarlab.io.suggest.suggest` to the one topic that looks like a sonar;
+    a built-in adapter still wins. CSV, Parquet and Ping Viewer logs need no suggestion: for
+    them it is the keys given, or no mapping.
+
+    Attributes:
+        on_suggestion: Called with every :class:`~sonarlab.io.suggest.Suggestion` made for the
+            log (``sonarlab map`` collects them to show the evidence); None: not told.
+    """
+
+    on_suggestion: Callable[[Any], None] | None = field(default=None, compare=False, repr=False)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The mapping keys that are set, as :meth:`FieldMapping.as_dict` (not the callback)."""
+        return {
+            f.name: getattr(self, f.name) for f in fields(FieldMapping) if getattr(self, f.name) is not None
+        }
+
+    def given(self) -> dict[str, Any]:
+        """The keys given beside ``auto`` (those that differ from the defaults)."""
+        default = FieldMapping()
+        return {k: v for k, v in self.as_dict().items() if v != getattr(default, k)}
+
+    def plain(self) -> FieldMapping | None:
+        """The keys given, as a plain mapping (None when none was): for logs with no topics."""
+        given = self.given()
+        return FieldMapping(**given) if given else None
+
 
 _NUMBER_OR_NAME = {"range_step_m", "range_start_m"}
 _FLOATS = {"ping_rate_hz", "utc_offset_h"}
@@ -129,16 +175,29 @@ def parse_mounting(value: Mounting | MappingABC[str, Any] | str | None) -> Mount
     return Mounting(zero=float(zero), direction=1 if direction == 1 else -1, unit=unit)
 
 
-def parse_mapping(value: FieldMapping | MappingABC[str, Any] | None) -> FieldMapping | None:
+def parse_mapping(
+    value: FieldMapping | MappingABC[str, Any] | str | None, *, auto: bool = False
+) -> FieldMapping | None:
     """A :class:`FieldMapping` from a FieldMapping, a dict (TOML table, ``--map`` items) or None.
 
     Values from the command line arrive as strings and are converted: ``range_step_m`` that parses
-    as a number is a number, else a column or field name.
+    as a number is a number, else a column or field name. The string ``"auto"``, or ``auto=True``
+    with the keys to keep, gives an :class:`AutoMapping`.
 
     Raises:
-        MappingError: unknown key (the message lists the keys), bad unit, non-numeric rate.
+        MappingError: unknown key (the message lists the keys), bad unit, non-numeric rate, or a
+            string other than ``"auto"``.
     """
+    if isinstance(value, str):
+        if value.strip().lower() != AUTO:
+            msg = f"mapping {value!r} is neither a table of keys nor {AUTO!r}"
+            raise MappingError(
+                msg, hint=f"give the keys (--map angle=..), or {AUTO!r} for the suggested mapping"
+            )
+        return AutoMapping()
     if value is None or isinstance(value, FieldMapping):
+        if auto and not isinstance(value, AutoMapping):
+            return AutoMapping(**({} if value is None else value.as_dict()))
         return value
     keys = FieldMapping.keys()
     unknown = sorted(set(value) - set(keys))
@@ -178,7 +237,7 @@ def parse_mapping(value: FieldMapping | MappingABC[str, Any] | None) -> FieldMap
     if "ping_rate_hz" in out and out["ping_rate_hz"] <= 0:
         msg = f"mapping ping_rate_hz={out['ping_rate_hz']!r} must be positive"
         raise MappingError(msg)
-    return FieldMapping(**out)
+    return AutoMapping(**out) if auto else FieldMapping(**out)
 
 
 def _number_or_name(item: object) -> str | float:

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from sonarlab.config import load_settings, parse_key_values, parse_mapping, parse_mounting
+from sonarlab.config import AutoMapping, load_settings, parse_key_values, parse_mapping, parse_mounting
 from sonarlab.errors import ConfigError, MappingError
 from sonarlab.types import FieldMapping, Mounting
 
@@ -93,3 +93,40 @@ def test_bad_toml_names_file_and_line(tmp_path: Path) -> None:
 def test_a_key_value_list_of_any_kind_says_how_to_write_it() -> None:
     with pytest.raises(ConfigError, match=r"option item 'nothing' is not key=value; write it as key=value"):
         parse_key_values("nothing", what="option")
+
+
+def test_auto_asks_for_the_suggested_mapping() -> None:
+    auto = parse_mapping("auto")
+    assert isinstance(auto, AutoMapping)
+    assert auto.given() == {}
+    assert auto.plain() is None
+    assert isinstance(parse_mapping(" Auto "), AutoMapping)
+    with pytest.raises(MappingError, match=r"mapping 'deg' is neither a table of keys nor 'auto'"):
+        parse_mapping("deg")
+    kept = parse_mapping({"range_step_m": "0.05", "angle_unit": "grad"}, auto=True)
+    assert isinstance(kept, AutoMapping)
+    assert kept.given() == {"range_step_m": 0.05, "angle_unit": "grad"}
+    assert kept.plain() == FieldMapping(range_step_m=0.05, angle_unit="grad")
+    seen: list[object] = []
+    told = AutoMapping(angle="bearing", on_suggestion=seen.append)
+    assert "on_suggestion" not in told.as_dict()
+    assert told == AutoMapping(angle="bearing")  # the callback is no part of the mapping
+    assert parse_mapping(FieldMapping(angle="a"), auto=True) == AutoMapping(angle="a")
+
+
+def test_map_auto_on_the_command_line_keeps_the_keys_beside_it(tmp_path: Path) -> None:
+    from sonarlab.cli.options import mounting_and_mapping
+
+    config = tmp_path / "sonarlab.toml"
+    config.write_text(
+        '[mapping]\nrange_start_m = 0.5\n[mounting]\nzero = 200\nunit = "grad"\n', encoding="utf-8"
+    )
+    mount, mapping = mounting_and_mapping(
+        map_items=("auto", "range_step_m=0.1"), mapping_file=None, mounting=None, config_file=config
+    )
+    assert mapping == AutoMapping(range_step_m=0.1, range_start_m=0.5)
+    assert mount == Mounting(zero=200.0, direction=1, unit="grad")
+    _, plain = mounting_and_mapping(
+        map_items=("angle=a",), mapping_file=None, mounting=None, config_file=None
+    )
+    assert type(plain) is FieldMapping

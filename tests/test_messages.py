@@ -371,7 +371,8 @@ def test_the_suggested_mapping_for_a_custom_type_reads_it() -> None:
     hint = str(caught.value).split("e.g. ", 1)[1]
     assert "intensities=bins[].intensity" in hint
     assert "range_step_m=bin_distance_step" in hint
-    words = shlex.split(hint)
+    words = shlex.split(hint.split(" (", 1)[0])  # the --map options, before the note after them
+    assert words[0::2] == ["--map"] * (len(words) // 2)
     mapping = dict(w.split("=", 1) for w in words[1::2])
     log = sl.open_log(path, mapping=mapping)
     assert log.info().n_pings > 0

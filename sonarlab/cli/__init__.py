@@ -26,6 +26,7 @@ from click.exceptions import NoArgsIsHelpError
 
 from sonarlab._version import __version__
 from sonarlab.cli import demo, evaluate, label, logs, model, plot, report, sim
+from sonarlab.cli.map import map_cmd
 from sonarlab.errors import DataWarning, SonarlabError
 
 __all__ = ["OneLineUsageError", "SonarlabGroup", "main", "one_line"]
@@ -173,6 +174,7 @@ for _command in (
     logs.pings,
     logs.convert,
     logs.scans,
+    map_cmd,
     model.bottom,
     model.replay_cmd,
     evaluate.evaluate_cmd,

@@ -11,7 +11,7 @@ from typing import Any, TypeVar
 
 import click
 
-from sonarlab.config import load_settings, parse_key_values, parse_mapping, parse_mounting
+from sonarlab.config import AUTO, load_settings, parse_key_values, parse_mapping, parse_mounting
 from sonarlab.io import Log, open_log
 from sonarlab.types import FieldMapping, Mounting
 
@@ -62,7 +62,8 @@ def log_options(func: F) -> F:
         multiple=True,
         metavar="KEY=VALUE",
         help="Mapping entry for a CSV or message of your own, e.g. --map angle='Angle (gradian)'. "
-        "Repeatable; wins over --mapping and the config file.",
+        "Repeatable; wins over --mapping and the config file. --map auto reads a sonar topic of an "
+        "unknown type with the mapping `sonarlab map` suggests (keys given beside it win).",
     )
     @click.option(
         "--mapping",
@@ -104,12 +105,15 @@ def mounting_and_mapping(
     mapping: dict[str, Any] = dict(settings.mapping)
     if mapping_file is not None:
         mapping.update(load_settings(mapping_file).mapping)
-    if map_items:
-        mapping.update(parse_key_values(map_items, what="mapping"))
+    auto = any(item.strip().lower() == AUTO for item in map_items)
+    items = tuple(item for item in map_items if item.strip().lower() != AUTO)
+    if items:
+        mapping.update(parse_key_values(items, what="mapping"))
     mount: dict[str, Any] | None = dict(settings.mounting) if settings.mounting else None
     if mounting:
         mount = {**(mount or {}), **parse_key_values(mounting, what="mounting")}
-    return (None if mount is None else parse_mounting(mount)), (parse_mapping(mapping) if mapping else None)
+    parsed = parse_mapping(mapping, auto=auto) if mapping or auto else None
+    return (None if mount is None else parse_mounting(mount)), parsed
 
 
 def open_from(

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from sonarlab.config import parse_mapping, parse_mounting
+from sonarlab.config import AutoMapping, parse_mapping, parse_mounting
 from sonarlab.errors import UnsupportedFormatError
 from sonarlab.io import csv as csv_reader
 from sonarlab.io import mcap as mcap_reader
@@ -36,6 +36,7 @@ __all__ = [
 ]
 
 _SNIFF_BYTES = 1 << 16
+_MESSAGE_FORMATS = frozenset({"mcap", "rosbag1", "rosbag2"})
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,7 +113,7 @@ def open_log(
     path: str | Path,
     topic: str | None = None,
     mounting: Mounting | Mapping[str, Any] | str | None = None,
-    mapping: FieldMapping | Mapping[str, Any] | None = None,
+    mapping: FieldMapping | Mapping[str, Any] | str | None = None,
     speed_of_sound: float = DEFAULT_SPEED_OF_SOUND,
     *,
     progress: bool = False,
@@ -127,7 +128,9 @@ def open_log(
             a :class:`Mounting`, a dict, or ``"zero=200,direction=1,unit=grad"``. When None, the
             mounting a log written by sonarlab stores is used, else zero 0, direction +1.
         mapping: Where a ping's parts are, for CSVs and message types without a built-in
-            adapter: a :class:`FieldMapping` or a dict with its keys.
+            adapter: a :class:`FieldMapping` or a dict with its keys; or ``"auto"``: read the one
+            topic that looks like a sonar with the mapping ``sonarlab map`` suggests (see
+            :mod:`sonarlab.io.suggest`), never applied unless asked for.
         speed_of_sound: m/s, used where ranges derive from sample times; left at the default
             (:data:`~sonarlab.io.base.DEFAULT_SPEED_OF_SOUND`), the value a sonarlab-written log
             stores wins.
@@ -151,10 +154,13 @@ def open_log(
         raise FileNotFoundError(errno.ENOENT, "no such log file", str(p))
     fmt = sniff_format(p)
     entry = next(e for e in READERS if e.format == fmt)
+    parsed = parse_mapping(mapping)
+    if isinstance(parsed, AutoMapping) and fmt not in _MESSAGE_FORMATS:
+        parsed = parsed.plain()  # no topics to suggest a mapping for
     return entry.reader(
         p,
         mounting=None if mounting is None else parse_mounting(mounting),
-        mapping=parse_mapping(mapping),
+        mapping=parsed,
         topic=topic,
         speed_of_sound=speed_of_sound,
         progress=progress,

@@ -68,7 +68,7 @@ import struct
 import warnings
 import zlib
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -94,6 +94,7 @@ from sonarlab.io.messages import (
     normalize_type,
 )
 from sonarlab.io.rosmsg import Packed
+from sonarlab.io.suggest import SAMPLE_BYTES, SAMPLE_MESSAGES, MessageSample
 from sonarlab.types import (
     AngleUnit,
     FieldMapping,
@@ -1058,7 +1059,7 @@ class McapLog(Log):
         if self.topic is not None and not any(t == self.topic for t, _ in topics):
             topics = list(dict.fromkeys((c.topic, c.type_name) for c in chans.values()))
         topic, msgtype, adapter = choose_topic(
-            str(self.path), topics, store, requested=self.topic, mapping=self.mapping
+            str(self.path), topics, store, requested=self.topic, mapping=self.mapping, sample=self._sample
         )
         self._topic = topic
         self._msgtype = normalize_type(msgtype)
@@ -1067,6 +1068,27 @@ class McapLog(Log):
         self._chosen = frozenset(
             c.id for c in readable if c.topic == topic and c.dialect == dialect and c.schema_name == msgtype
         )
+
+    def _sample(self, topics: Sequence[str]) -> dict[str, MessageSample]:
+        """The first messages of ``topics``, read with the ``mcap`` library (for choose_topic)."""
+        from mcap.reader import make_reader  # noqa: PLC0415
+
+        found: dict[str, tuple[list[bytes], list[int], str]] = {}
+        seen = 0
+        with self.path.open("rb") as f:
+            for _schema, channel, message in make_reader(f).iter_messages(topics=list(topics)):
+                raw, times, _ = found.setdefault(channel.topic, ([], [], channel.message_encoding))
+                if len(raw) < SAMPLE_MESSAGES:
+                    raw.append(message.data)
+                    times.append(message.log_time)
+                seen += len(message.data)
+                full = all(t in found and len(found[t][0]) >= SAMPLE_MESSAGES for t in topics)
+                if full or seen >= SAMPLE_BYTES * len(topics):
+                    break
+        return {
+            t: MessageSample(r, np.asarray(ts, np.int64), "ros1" if enc == "ros1" else "cdr")
+            for t, (r, ts, enc) in found.items()
+        }
 
     # -- Log surface ------------------------------------------------------------------------
 
@@ -1105,7 +1127,9 @@ class McapLog(Log):
         out = []
         for c in sorted(lay.channels.values(), key=lambda c: c.id):
             adapter = None
-            if c.dialect is not None:
+            if c.id in self._chosen:
+                adapter = self._adapter.name  # perhaps a suggested mapping (mapping="auto")
+            elif c.dialect is not None:
                 found = adapter_for(c.schema_name, self._store(c.dialect), self.mapping)
                 adapter = None if found is None else found.name
             first, last = times.get(c.id, (None, None))

@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -43,6 +43,7 @@ from sonarlab.angles import apply_mounting, from_rad, to_rad, wrap
 from sonarlab.errors import UnsupportedMessageError
 from sonarlab.io.rosmsg import Column, Decoded, Encoding, Unsupported, columns_from_objects, decode_columns
 from sonarlab.io.rosmsg import normalize_type as _normalize
+from sonarlab.io.suggest import MessageSample, Suggestion, rank_topics, sampled_topics, suggest, topic_data
 from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, ProfileBatch
 
 __all__ = [
@@ -534,31 +535,16 @@ def adapter_for(msgtype: str, typestore: Any, mapping: FieldMapping | None = Non
     return None
 
 
-def mapping_example(msgtype: str, typestore: Any) -> str:
-    """A mapping that would read ``msgtype``, guessed from its fields, for error messages.
+def mapping_example(msgtype: str, typestore: Any, sample: MessageSample | None = None) -> str:
+    """A mapping that would read ``msgtype``, as ``--map`` options, for error messages.
 
-    A sequence of structs (``Bin[] bins`` with a ``uint8 intensity`` inside) is suggested as the
-    path ``bins[].intensity``; a field named like a step or resolution as ``range_step_m``.
+    It is the mapping :func:`sonarlab.io.suggest.suggest` suggests: from the type's fields, and
+    from the values of its first messages when ``sample`` gives them (the angle unit is then
+    inferred from the values). A field named like an angle or a bare step is never suggested as
+    the range step.
     """
-    name = normalize_type(msgtype)
-    fields = dict(typestore.fielddefs.get(name, ([], []))[1])
-    angle = next((f for f in fields if "angle" in f.lower()), "angle")
-    seq = [f for f, d in fields.items() if int(d[0]) == 4]
-    inten = next(
-        (f for f in seq if "intens" in f.lower() or "data" in f.lower()), seq[0] if seq else "intensities"
-    )
-    element = fields.get(inten, (0, ((0, None), 0)))[1][0] if inten in seq else (0, None)
-    if int(element[0]) == 2:  # a sequence of structs: point at the intensity inside
-        inner = dict(typestore.fielddefs.get(normalize_type(str(element[1])), ([], []))[1])
-        numeric = [f for f, d in inner.items() if int(d[0]) == 1]
-        leaf = next((f for f in numeric if "intens" in f.lower() or "value" in f.lower()), None)
-        inten = f"{inten}[].{leaf or (numeric[-1] if numeric else '<field>')}"
-    step_words = ("step", "resolution", "bin_size", "spacing")
-    step = next((f for f in fields if any(k in f.lower() for k in step_words)), None)
-    step_text = f" --map range_step_m={step}" if step else " (and range_step_m=<field or metres>)"
-    return (
-        f"--map type={msgtype} --map angle={angle} --map angle_unit=deg --map intensities={inten}{step_text}"
-    )
+    data = topic_data("", msgtype, typestore, sample)
+    return suggest(data).map_options()
 
 
 class MessageDecoder:
@@ -933,6 +919,12 @@ def encode_pings(
 # -- choosing the topic --------------------------------------------------------------------
 
 
+Sampler = Callable[[Sequence[str]], Mapping[str, MessageSample]]
+"""What a reader gives :func:`choose_topic`: the first messages of each of the topics asked for
+(up to :data:`~sonarlab.io.suggest.SAMPLE_MESSAGES` and :data:`~sonarlab.io.suggest.SAMPLE_BYTES`
+each); topics it cannot read are left out."""
+
+
 def choose_topic(
     path: str,
     topics: Sequence[tuple[str, str]],
@@ -940,8 +932,15 @@ def choose_topic(
     *,
     requested: str | None,
     mapping: FieldMapping | None,
+    sample: Sampler | None = None,
 ) -> tuple[str, str, Adapter]:
     """Pick the sonar topic to read and its adapter.
+
+    A topic with a built-in adapter, or one the mapping describes, is read. When none is, the
+    topics are ranked by how much they look like a sonar (:func:`sonarlab.io.suggest.rank_topics`,
+    on their definitions and the values of their first messages): with an
+    :class:`~sonarlab.config.AutoMapping` (``mapping="auto"``) the one sonar-looking topic is read
+    through the suggested mapping; without one, the error suggests the mapping for the best one.
 
     Args:
         path: The log, for messages.
@@ -949,6 +948,8 @@ def choose_topic(
         typestore: A typestore that knows the log's types.
         requested: The topic the user asked for, if any.
         mapping: The user's mapping, if any.
+        sample: Gives the first messages of topics, for the ranking and the suggestion; without
+            it, they rest on the definitions alone.
 
     Returns:
         ``(topic, message type, adapter)``.
@@ -957,10 +958,13 @@ def choose_topic(
         ConfigError: the requested topic is not in the log, or several sonar topics are and none
             was requested (the message lists them).
         UnsupportedMessageError: no topic can be read; the message lists the topics and types
-            and shows a mapping that would read one.
+            and shows the mapping that would read the most sonar-like one.
     """
+    from sonarlab.config import AutoMapping  # noqa: PLC0415 - config imports nothing of io
     from sonarlab.errors import ConfigError  # noqa: PLC0415 - kept local: errors is tiny anyway
 
+    auto = mapping if isinstance(mapping, AutoMapping) else None
+    given = None if auto is not None else mapping
     listing = ", ".join(f"{t} ({ty})" for t, ty in topics) or "none"
     if requested is not None:
         match = [(t, ty) for t, ty in topics if t == requested]
@@ -968,24 +972,85 @@ def choose_topic(
             msg = f"topic {requested!r} is not in the log"
             raise ConfigError(msg, path=path, hint=f"its topics are: {listing}")
         topic, msgtype = match[0]
-        adapter = adapter_for(msgtype, typestore, mapping)
+        adapter = adapter_for(msgtype, typestore, given)
+        if adapter is None or auto is not None:
+            data = sampled_topics(path, [(topic, msgtype)], typestore, sample)[0]
+            suggestion = suggest(data, rank_topics([data]), builtin=None if adapter is None else adapter.name)
+            _tell(auto, suggestion)
+            if adapter is None and auto is not None:
+                return topic, msgtype, _suggested(path, suggestion, auto)
         if adapter is None:
             raise UnsupportedMessageError(
                 f"topic {topic!r} holds {msgtype}, which sonarlab has no adapter for",
                 path=path,
-                hint=f"describe it with a mapping, e.g. {mapping_example(msgtype, typestore)}",
+                hint=f"describe it with a mapping, e.g. {suggestion.map_options()} (`sonarlab map "
+                f"{path}` shows what it rests on; --map auto reads the topic with it)",
             )
         return topic, msgtype, adapter
-    readable = [(t, ty, a) for t, ty in topics if (a := adapter_for(ty, typestore, mapping)) is not None]
-    if len(readable) == 1:
-        return readable[0]
+    readable = [(t, ty, a) for t, ty in topics if (a := adapter_for(ty, typestore, given)) is not None]
     if len(readable) > 1:
         names = ", ".join(f"{t} ({ty})" for t, ty, _ in readable)
         msg = f"the log has {len(readable)} sonar topics: {names}"
         raise ConfigError(msg, path=path, hint="choose one with --topic (Python: open_log(..., topic=...))")
-    example = mapping_example(topics[0][1], typestore) if topics else "--map type=<type> ..."
+    if len(readable) == 1 and (auto is None or auto.on_suggestion is None):
+        return readable[0]
+    datas = sampled_topics(path, topics, typestore, sample)
+    ranking = rank_topics(datas)
+    by_topic = {d.topic: d for d in datas}
+    if readable:  # sonarlab map on a log a built-in adapter reads: the evidence, for the mounting
+        topic, msgtype, adapter = readable[0]
+        _tell(auto, suggest(by_topic[topic], ranking, builtin=adapter.name))
+        return readable[0]
+    sonar = [c for c in ranking if c.sonar_like]
+    if auto is not None:
+        if len(sonar) > 1:
+            names = ", ".join(f"{c.topic} ({c.message_type})" for c in sonar)
+            msg = f"{len(sonar)} topics look like a sonar: {names}"
+            raise ConfigError(
+                msg, path=path, hint="choose one with --topic; `sonarlab map` shows the ranking"
+            )
+        if sonar:
+            suggestion = suggest(by_topic[sonar[0].topic], ranking)
+            _tell(auto, suggestion)
+            return suggestion.topic, suggestion.message_type, _suggested(path, suggestion, auto)
+    if not ranking:
+        raise UnsupportedMessageError(
+            "the log has no topics", path=path, hint="check that the recording holds messages"
+        )
+    best = ranking[0]
+    suggestion = suggest(by_topic[best.topic], ranking)
+    _tell(auto, suggestion)
+    what = (
+        "looks most like a sonar"
+        if best.sonar_like
+        else "is the nearest to a sonar, though it does not look like one"
+    )
     raise UnsupportedMessageError(
         f"no topic holds a sonar message type sonarlab knows (topics: {listing})",
         path=path,
-        hint=f"describe yours with a mapping, e.g. {example}",
+        hint=f"{best.topic} ({best.message_type}) {what}; describe it with a mapping, e.g. "
+        f"{suggestion.map_options()} (`sonarlab map {path}` shows what it rests on"
+        + ("; --map auto reads it so)" if best.sonar_like else ")"),
     )
+
+
+def _tell(auto: FieldMapping | None, suggestion: Suggestion) -> None:
+    on_suggestion = getattr(auto, "on_suggestion", None)
+    if on_suggestion is not None:
+        on_suggestion(suggestion)
+
+
+def _suggested(path: str, suggestion: Suggestion, auto: FieldMapping) -> Adapter:
+    """The adapter of a suggested mapping, with the keys given beside ``auto`` winning."""
+    from dataclasses import replace  # noqa: PLC0415
+
+    given = auto.given() if hasattr(auto, "given") else {}
+    mapping = replace(suggestion.mapping, **given)
+    if mapping.angle is None or mapping.intensities is None:
+        missing = " and ".join(k for k in ("angle", "intensities") if getattr(mapping, k) is None)
+        raise UnsupportedMessageError(
+            f"{suggestion.topic} ({suggestion.message_type}) has no field that could be the {missing}",
+            path=path,
+            hint=f"give it beside auto: --map auto --map {missing.split()[0]}=<field>",
+        )
+    return Adapter(f"{suggestion.message_type} (through the suggested mapping: sonarlab map)", mapping)

@@ -114,6 +114,7 @@ from sonarlab.io.messages import (
 )
 from sonarlab.io.rosmsg import Packed
 from sonarlab.io.sqlitefile import MessageBlock, PageFormatError, SqliteFile
+from sonarlab.io.suggest import SAMPLE_MESSAGES, MessageSample
 from sonarlab.types import AngleUnit, FieldMapping, Mounting, PingBatch, ProblemKind, TimeSource, TopicInfo
 
 __all__ = [
@@ -139,6 +140,8 @@ CUSTOM_DATA_PREFIX: Final = "sonarlab."
 """Prefix of sonarlab's keys in a ROS2 bag's ``custom_data``."""
 METADATA_FORMAT: Final = 1
 DEFAULT_BATCH_MESSAGES: Final = 4096
+_SAMPLE_READ_BYTES: Final = 64 << 20
+"""Most bytes read from the start of a bag for the first messages of topics (choose_topic)."""
 ROSBAG2_VERSION: Final = 8
 """metadata.yaml version written: the older of the two rosbags writes (ROS 2 Iron and newer)."""
 
@@ -254,8 +257,18 @@ class _BagLog(Log):
     def _choose(self, topics: Sequence[tuple[str, str]], typestore: Any) -> None:
         offered = [(t, ty) for t, ty in topics if t != METADATA_TOPIC]
         self._topic_name, self._msgtype, self._adapter = choose_topic(
-            str(self.path), offered, typestore, requested=self.topic, mapping=self.mapping
+            str(self.path),
+            offered,
+            typestore,
+            requested=self.topic,
+            mapping=self.mapping,
+            sample=self._sample,
         )
+
+    def _sample(self, topics: Sequence[str]) -> dict[str, MessageSample]:
+        """The first messages of ``topics``, for choose_topic's ranking (see :mod:`sonarlab.io.suggest`)."""
+        del topics
+        return {}
 
     def _new_decoder(self, typestore: Any, encoding: Literal["ros1", "cdr"]) -> MessageDecoder:
         assert self._adapter is not None
@@ -748,6 +761,32 @@ class Rosbag1Log(_BagLog):
             c.id for c in conns if c.topic == self._topic_name and c.msgtype == self._msgtype
         )
         self._apply_stored(self._read_stored())
+
+    def _sample(self, topics: Sequence[str]) -> dict[str, MessageSample]:
+        """The first messages of ``topics`` from the bag's first chunks (at most 64 MiB of them)."""
+        out: dict[str, MessageSample] = {}
+        with self.path.open("rb") as f:
+            for topic in topics:
+                ids = frozenset(c.id for c in self._layout.connections.values() if c.topic == topic)
+                raw: list[bytes] = []
+                times: list[int] = []
+                read = 0
+                for chunk in self._layout.chunks:
+                    found = self._locate(f, chunk, ids, report=False)
+                    read += chunk.data_len
+                    if found is not None:
+                        for a, b, t in zip(
+                            found.start.tolist(), found.end.tolist(), found.time.tolist(), strict=True
+                        ):
+                            raw.append(found.data[a:b])
+                            times.append(t)
+                    if len(raw) >= SAMPLE_MESSAGES or read >= _SAMPLE_READ_BYTES:
+                        break
+                if raw:
+                    out[topic] = MessageSample(
+                        raw[:SAMPLE_MESSAGES], np.asarray(times[:SAMPLE_MESSAGES]), "ros1"
+                    )
+        return out
 
     # -- the scan: where everything is ------------------------------------------------------
 
@@ -1795,6 +1834,43 @@ class Rosbag2Log(_BagLog):
                 if c.msgdef.format == MessageDefinitionFormat.MSG and c.msgdef.data:
                     definitions.setdefault(normalize_type(c.msgtype), c.msgdef.data)
         return list(topics.values()), definitions
+
+    def _sample(self, topics: Sequence[str]) -> dict[str, MessageSample]:
+        """The first messages of ``topics``: rows of the first ``.db3``, or through rosbags."""
+        lay = self._layout
+        found: dict[str, tuple[list[bytes], list[int]]] = {}
+        if not lay.via_rosbags:
+            db = lay.files[0]
+            con = self._connect(db)
+            try:
+                for t in self._bag_topics:
+                    if t.name in topics and db in t.ids:
+                        rows = con.execute(
+                            "SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY id LIMIT ?",
+                            (t.ids[db], SAMPLE_MESSAGES),
+                        ).fetchall()
+                        good = [
+                            (int(ts), bytes(d)) for ts, d in rows if type(ts) is int and isinstance(d, bytes)
+                        ]
+                        found[t.name] = ([d for _, d in good], [ts for ts, _ in good])
+            finally:
+                con.close()
+        else:
+            from rosbags.rosbag2 import Reader  # noqa: PLC0415
+
+            with Reader(lay.rosbags_targets[0]) as reader:
+                conns = [c for c in reader.connections if c.topic in topics]
+                seen = 0
+                for conn, stamp, data in reader.messages(connections=conns):
+                    raw, times = found.setdefault(conn.topic, ([], []))
+                    if len(raw) < SAMPLE_MESSAGES:
+                        raw.append(bytes(data))
+                        times.append(int(stamp))
+                    seen += len(data)
+                    full = all(len(found[t][0]) >= SAMPLE_MESSAGES for t in topics if t in found)
+                    if seen >= _SAMPLE_READ_BYTES or (full and len(found) == len(conns)):
+                        break
+        return {t: MessageSample(r, np.asarray(ts, np.int64), "cdr") for t, (r, ts) in found.items() if r}
 
     # -- reading ----------------------------------------------------------------------------
 
