@@ -484,3 +484,21 @@ def test_the_toml_of_a_suggestion_is_what_load_settings_reads(tmp_path: Path) ->
     assert sl.Mounting(**read.mounting) == got.mounting
     assert got.mapping.angle_unit == "deg"
     assert got.mounting.zero == pytest.approx(-1.0)  # the middle of -40 .. 38
+
+
+@pytest.mark.parametrize(("name", "keep"), [(gen_custom.MCAP, 0.6), (gen_custom.BAG1, 0.7)])
+def test_a_cut_log_is_still_suggested_from_the_values_before_the_cut(
+    name: str, keep: float, tmp_path: Path
+) -> None:
+    facts = GOLDEN[name]
+    blob = path_of(name).read_bytes()
+    cut = tmp_path / Path(name).name
+    cut.write_bytes(blob[: int(keep * len(blob))])
+    found: list[Suggestion] = []
+    log = sl.open_log(cut, mapping=AutoMapping(on_suggestion=found.append))
+    with pytest.warns(sl.DataWarning, match="cut|ends"):
+        batch = read_pings(log)
+    assert found and found[0].topic == facts["sonar_topic"]
+    assert found[0].mapping.angle_unit == facts["mapping"]["angle_unit"]  # from the values read
+    assert 0 < len(batch) < facts["n_pings"]
+    np.testing.assert_allclose(batch.raw_angle, facts["raw_angle"][: len(batch)], atol=1e-6)

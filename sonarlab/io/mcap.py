@@ -1070,20 +1070,32 @@ class McapLog(Log):
         )
 
     def _sample(self, topics: Sequence[str]) -> dict[str, MessageSample]:
-        """The first messages of ``topics``, read with the ``mcap`` library (for choose_topic)."""
-        from mcap.reader import make_reader  # noqa: PLC0415
+        """The first messages of ``topics``, read with the ``mcap`` library (for choose_topic).
+
+        Through its index when the file has a summary, else streamed from the start (a cut
+        file), keeping what was read before any damage.
+        """
+        from mcap.reader import NonSeekingReader, SeekingReader  # noqa: PLC0415
 
         found: dict[str, tuple[list[bytes], list[int], str]] = {}
-        seen = 0
         with self.path.open("rb") as f:
-            for _schema, channel, message in make_reader(f).iter_messages(topics=list(topics)):
-                raw, times, _ = found.setdefault(channel.topic, ([], [], channel.message_encoding))
-                if len(raw) < SAMPLE_MESSAGES:
-                    raw.append(message.data)
-                    times.append(message.log_time)
-                seen += len(message.data)
-                full = all(t in found and len(found[t][0]) >= SAMPLE_MESSAGES for t in topics)
-                if full or seen >= SAMPLE_BYTES * len(topics):
+            for reader in (SeekingReader, NonSeekingReader):
+                f.seek(0)
+                seen = 0
+                try:  # in file order: sorting by log time would read the whole file first
+                    messages = reader(f).iter_messages(topics=list(topics), log_time_order=False)
+                    for _schema, channel, message in messages:
+                        raw, times, _ = found.setdefault(channel.topic, ([], [], channel.message_encoding))
+                        if len(raw) < SAMPLE_MESSAGES:
+                            raw.append(message.data)
+                            times.append(message.log_time)
+                        seen += len(message.data)
+                        full = all(t in found and len(found[t][0]) >= SAMPLE_MESSAGES for t in topics)
+                        if full or seen >= SAMPLE_BYTES * len(topics):
+                            break
+                except Exception:  # noqa: BLE001, S110 - damage: what was read before it is the sample
+                    pass
+                if found:
                     break
         return {
             t: MessageSample(r, np.asarray(ts, np.int64), "ros1" if enc == "ros1" else "cdr")
