@@ -502,3 +502,22 @@ def test_a_cut_log_is_still_suggested_from_the_values_before_the_cut(
     assert found[0].mapping.angle_unit == facts["mapping"]["angle_unit"]  # from the values read
     assert 0 < len(batch) < facts["n_pings"]
     np.testing.assert_allclose(batch.raw_angle, facts["raw_angle"][: len(batch)], atol=1e-6)
+
+
+def test_keys_beside_auto_complete_the_suggestion_and_are_no_mapping_on_their_own() -> None:
+    from sonarlab.io.messages import adapter_for
+
+    ts = make_typestore("ros2", {"lab/msg/Echo": ECHO})
+    auto = AutoMapping(intensities="data")
+    assert adapter_for("lab/msg/Echo", ts, auto) is None
+    assert adapter_for("sensor_msgs/msg/Imu", ts, auto) is None  # not every topic a sonar
+    topics = [("/imu", "sensor_msgs/msg/Imu"), ("/echo", "lab/msg/Echo")]
+    topic, _, adapter = choose_topic(
+        "x.mcap", topics, ts, requested=None, mapping=auto, sample=_echo_samples(ts)
+    )
+    assert topic == "/echo"
+    assert (adapter.mapping.intensities, adapter.mapping.angle, adapter.mapping.angle_unit) == (
+        "data",
+        "angle",
+        "deg",
+    )

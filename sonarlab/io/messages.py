@@ -40,6 +40,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sonarlab.angles import apply_mounting, from_rad, to_rad, wrap
+from sonarlab.config import AutoMapping
 from sonarlab.errors import UnsupportedMessageError
 from sonarlab.io.rosmsg import Column, Decoded, Encoding, Unsupported, columns_from_objects, decode_columns
 from sonarlab.io.rosmsg import normalize_type as _normalize
@@ -519,10 +520,13 @@ def adapter_for(msgtype: str, typestore: Any, mapping: FieldMapping | None = Non
 
     A mapping whose ``type`` names this type (or that gives no type) wins over a built-in
     adapter; then the built-in types; then the raw-ping-protocol mirrors, recognised by fields.
+    An :class:`~sonarlab.config.AutoMapping` is no mapping here: its keys complete a suggestion
+    (:func:`choose_topic`).
     """
     name = normalize_type(msgtype)
     if (
         mapping is not None
+        and not isinstance(mapping, AutoMapping)
         and mapping.intensities
         and (mapping.type is None or normalize_type(mapping.type) == name)
     ):
@@ -960,7 +964,6 @@ def choose_topic(
         UnsupportedMessageError: no topic can be read; the message lists the topics and types
             and shows the mapping that would read the most sonar-like one.
     """
-    from sonarlab.config import AutoMapping  # noqa: PLC0415 - config imports nothing of io
     from sonarlab.errors import ConfigError  # noqa: PLC0415 - kept local: errors is tiny anyway
 
     auto = mapping if isinstance(mapping, AutoMapping) else None
@@ -1034,18 +1037,16 @@ def choose_topic(
     )
 
 
-def _tell(auto: FieldMapping | None, suggestion: Suggestion) -> None:
-    on_suggestion = getattr(auto, "on_suggestion", None)
-    if on_suggestion is not None:
-        on_suggestion(suggestion)
+def _tell(auto: AutoMapping | None, suggestion: Suggestion) -> None:
+    if auto is not None and auto.on_suggestion is not None:
+        auto.on_suggestion(suggestion)
 
 
-def _suggested(path: str, suggestion: Suggestion, auto: FieldMapping) -> Adapter:
+def _suggested(path: str, suggestion: Suggestion, auto: AutoMapping) -> Adapter:
     """The adapter of a suggested mapping, with the keys given beside ``auto`` winning."""
     from dataclasses import replace  # noqa: PLC0415
 
-    given = auto.given() if hasattr(auto, "given") else {}
-    mapping = replace(suggestion.mapping, **given)
+    mapping = replace(suggestion.mapping, **auto.given())
     if mapping.angle is None or mapping.intensities is None:
         missing = " and ".join(k for k in ("angle", "intensities") if getattr(mapping, k) is None)
         raise UnsupportedMessageError(
