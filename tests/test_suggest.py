@@ -521,3 +521,10 @@ def test_keys_beside_auto_complete_the_suggestion_and_are_no_mapping_on_their_ow
         "angle",
         "deg",
     )
+
+
+def test_sonarlab_map_shows_the_ranking_when_nothing_looks_like_a_sonar() -> None:
+    text = run_cli("map", str(path_of(gen_custom.BAG2)), "--topic", "/imu", ok=False)
+    assert "nearest      /imu  sensor_msgs/msg/Imu" in text  # not called a sonar
+    assert "no angle-like numeric field" in text
+    assert "Error:" in text and "no field that could be the angle" in text

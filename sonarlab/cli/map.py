@@ -47,7 +47,8 @@ def map_cmd(ctx: click.Context, /, log: Path, output: Path | None, force: bool, 
       sonarlab scans dive.bag --config sonar.toml
     """
     from sonarlab.config import AutoMapping  # noqa: PLC0415
-    from sonarlab.io import open_log  # noqa: PLC0415
+    from sonarlab.errors import UnsupportedMessageError  # noqa: PLC0415
+    from sonarlab.io import open_log, sniff_format  # noqa: PLC0415
 
     if output is not None and output.exists() and not force:
         raise click.ClickException(
@@ -62,9 +63,14 @@ def map_cmd(ctx: click.Context, /, log: Path, output: Path | None, force: bool, 
     found: list[Suggestion] = []
     keys = {} if given is None else given.as_dict()
     mapping = AutoMapping(**keys, on_suggestion=found.append)
-    opened = open_log(
-        log, topic=options["topic"], mounting=mount, mapping=mapping, progress=not ctx.obj["quiet"]
-    )
+    try:
+        opened = open_log(
+            log, topic=options["topic"], mounting=mount, mapping=mapping, progress=not ctx.obj["quiet"]
+        )
+    except UnsupportedMessageError:
+        if found:  # nothing looks like a sonar: show the ranking, then the error
+            click.echo("\n".join(_lines(log, sniff_format(log), found[0])))
+        raise
     suggestion = found[0] if found else _from_pings(opened)
     if mount is not None:
         from dataclasses import replace  # noqa: PLC0415
@@ -74,7 +80,7 @@ def map_cmd(ctx: click.Context, /, log: Path, output: Path | None, force: bool, 
         from dataclasses import replace  # noqa: PLC0415
 
         suggestion = replace(suggestion, mapping=replace(suggestion.mapping, **AutoMapping(**keys).given()))
-    click.echo("\n".join(_lines(opened, suggestion)))
+    click.echo("\n".join(_lines(opened.path, opened.format, suggestion)))
     if output is None:
         click.echo(f"\nwrite it with: sonarlab map {log} -o sonar.toml   (or read the log with --map auto)")
         return
@@ -116,15 +122,16 @@ def _from_pings(opened: Log) -> Suggestion:
     )
 
 
-def _lines(opened: Log, s: Suggestion) -> list[str]:
+def _lines(path: Path, fmt: str, s: Suggestion) -> list[str]:
     width = max(len(e.key) for e in s.evidence)
-    lines = [f"log          {opened.path} ({opened.format})"]
+    lines = [f"log          {path} ({fmt})"]
     if s.ranking:
         lines.append(f"topics       {len(s.ranking)}, by how much they look like a sonar:")
         lines += ["  " + _ranked(c) for c in s.ranking[:_SHOWN_TOPICS]]
         if len(s.ranking) > _SHOWN_TOPICS:
             lines.append(f"  ... and {len(s.ranking) - _SHOWN_TOPICS} more that look less like one")
-    lines.append(f"sonar        {s.topic}  {s.message_type}")
+    sonar = s.builtin is not None or any(c.topic == s.topic and c.sonar_like for c in s.ranking)
+    lines.append(f"{'sonar' if sonar else 'nearest':<13}{s.topic}  {s.message_type}")
     mounting_keys = ("zero", "direction", "unit")
     mapping = [e for e in s.evidence if e.key not in (*mounting_keys, "topic", "rate")]
     lines.append("mapping      none needed: " + s.builtin if s.builtin is not None else "mapping")
