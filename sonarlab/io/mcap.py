@@ -1083,7 +1083,10 @@ class McapLog(Log):
                 f.seek(0)
                 seen = 0
                 try:  # in file order: sorting by log time would read the whole file first
-                    messages = reader(f).iter_messages(topics=list(topics), log_time_order=False)
+                    limit = min(self.record_size_limit, self._size)  # no record is larger than the file
+                    messages = reader(f, record_size_limit=limit).iter_messages(
+                        topics=list(topics), log_time_order=False
+                    )
                     for _schema, channel, message in messages:
                         raw, times, _ = found.setdefault(channel.topic, ([], [], channel.message_encoding))
                         if len(raw) < SAMPLE_MESSAGES:
