@@ -6,10 +6,10 @@ hypothesis properties: batch-split invariance and independence of the mounting.
 
 from __future__ import annotations
 
-import io
 import itertools
 import json
 import math
+import re
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -612,6 +612,18 @@ def test_sonarlab_scans_prints_the_span_and_the_jumps() -> None:
     assert "-180.00" not in out
 
 
+def angle_cells(out: str, fmt: str) -> list[dict[str, str]]:
+    """The angle columns of ``sonarlab scans`` output, as the text written for each row."""
+    if fmt == "csv":
+        lines = out.splitlines()
+        header = lines[0].split(",")
+        rows = [dict(zip(header, line.split(","), strict=True)) for line in lines[1:]]
+    else:
+        # The numbers as written: json.loads would round them to floats first.
+        rows = [dict(re.findall(r'"(angle_\w+)":(-?[0-9.eE+-]+)', chunk)) for chunk in out.split("}")[:-1]]
+    return [{k: v for k, v in r.items() if k.startswith("angle_")} for r in rows]
+
+
 @pytest.mark.parametrize("fmt", ["csv", "json"])
 def test_sonarlab_scans_writes_angles_to_a_millionth_of_a_degree(fmt: str) -> None:
     mapping = [
@@ -622,23 +634,16 @@ def test_sonarlab_scans_writes_angles_to_a_millionth_of_a_degree(fmt: str) -> No
         "--map",
         "ping_rate_hz=25",
     ]
-    out = run_cli(
+    export = run_cli(
         "scans", str(EXPORT), *mapping, "--mounting", "zero=200,direction=1,unit=grad", "--format", fmt
     )
-    if fmt == "csv":
-        import pandas as pd
-
-        table = pd.read_csv(io.StringIO(out))
-        cells = [c for line in out.splitlines()[1:] for c in line.split(",")]
-    else:
-        records = json.loads(out)
-        table = None
-        cells = [str(r[k]) for r in records for k in r if k.startswith("angle_")]
-    floats = [c for c in cells if "." in c]
-    assert floats
-    assert all(len(c.split(".")[1]) <= 6 for c in floats), [c for c in floats if len(c.split(".")[1]) > 6]
-    last = json.loads(out)[-1] if fmt == "json" else table.iloc[-1]  # type: ignore[union-attr]
-    assert last["angle_end_deg"] == -3.6  # (396 - 200) * 0.9 - 180, not -3.600000000000005
+    assert angle_cells(export, fmt)[-1]["angle_end_deg"] == "-3.6"  # (396 - 200) * 0.9 - 180
+    # A ROS2 Ping360 bag: angles in float32 radians, in degrees a long tail of float noise.
+    bag = run_cli("scans", str(ROOT / "data_fixtures" / "rosbag2-sonarecho-sqlite3"), "--format", fmt)
+    for out in (export, bag):
+        cells = [v for row in angle_cells(out, fmt) for v in row.values()]
+        assert len(cells) >= 10
+        assert all(len(v.partition(".")[2]) <= 6 for v in cells), cells
 
 
 # --------------------------------------------------------------------------------------------
