@@ -16,7 +16,8 @@ from matplotlib.figure import Figure
 
 from sonarlab.io import open_log
 from sonarlab.labels import LabelStore
-from sonarlab.labels.annotate import Annotator, AnnotatorWindow, describe_label
+from sonarlab.labels.annotate import Annotator, describe_label
+from sonarlab.labels.window import AnnotatorWindow
 from sonarlab.scans import assemble_scans
 from sonarlab.types import Scan
 from tests.conftest import DEMO
@@ -131,9 +132,11 @@ def press(fig: Figure, key: str) -> None:
     fig.canvas.callbacks.process("key_press_event", KeyEvent("key_press_event", fig.canvas, key))
 
 
-def click(fig: Figure, ax: Any, x: float, y: float, button: MouseButton = MouseButton.LEFT) -> None:
+def click(
+    fig: Figure, ax: Any, x: float, y: float, button: MouseButton = MouseButton.LEFT, key: str | None = None
+) -> None:
     px, py = ax.transData.transform((x, y))
-    event = MouseEvent("button_press_event", fig.canvas, px, py, button=button)
+    event = MouseEvent("button_press_event", fig.canvas, px, py, button=button, key=key)
     fig.canvas.callbacks.process("button_press_event", event)
 
 
@@ -145,9 +148,11 @@ def test_window_driven_by_synthetic_events(tmp_path: Path, scans: list[Scan], sh
         FigureCanvasAgg(fig)
         window = AnnotatorWindow(ann, figure=fig)
         fig.canvas.draw()
-        assert "unlabelled" in window.main_ax.get_title()
+        assert "unlabelled" in window.header.get_text()
         assert fig.axes[1].get_ylabel() == "intensity (raw device units)"  # the colour bar, with its unit
-        click(fig, window.main_ax, 1.0, 3.0)  # about +18.4 deg: starboard
+        press(fig, "f")  # the full fan: (1, 3) lies outside the echo band the window opens on
+        assert window.full
+        click(fig, window.main_ax, 1.0, 3.0, key="shift")  # about +18.4 deg: starboard, placed exactly
         assert ann.position == 1
         fig.canvas.draw()
         click(fig, window.main_ax, 1.0, 3.0, MouseButton.RIGHT)  # not the left button: ignored
@@ -155,10 +160,10 @@ def test_window_driven_by_synthetic_events(tmp_path: Path, scans: list[Scan], sh
         press(fig, "a")
         press(fig, "p")
         fig.canvas.draw()
-        assert "absent" in window.main_ax.get_title()
+        assert "absent" in window.header.get_text()
         press(fig, "p")
         fig.canvas.draw()
-        assert "pipe at +18.4 deg (right)" in window.main_ax.get_title()
+        assert "pipe at +18.4 deg (right)" in window.header.get_text()
         # The marked pipe centre is drawn on the fan.
         assert any(line.get_label() == "pipe centre" for line in window.main_ax.get_lines())
         # Every mark is committed at once: another connection sees it while the window is open.
@@ -184,7 +189,9 @@ def test_a_mark_the_store_refuses_is_shown_not_lost_silently(
             raise LabelStoreError("the label store refused the operation (database is locked)")
 
         monkeypatch.setattr(store, "add", busy)
-        click(fig, window.main_ax, 1.0, 3.0)  # headless, a raising callback would fail the test
+        band = ann.summary.band
+        # A point of the echo band, in view; headless, a raising callback would fail the test.
+        click(fig, window.main_ax, 0.1, 0.5 * (band.top_m + band.bottom_m))
         assert ann.status.startswith("NOT SAVED: the label store refused")
         assert ann.position == 0  # still on the scan that is not labelled
         press(fig, "a")

@@ -124,7 +124,7 @@ def test_reading_commands_do_not_create_a_store(tmp_path: Path) -> None:
 def test_annotate_wires_the_window_to_the_store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     import matplotlib as mpl
 
-    from sonarlab.labels.annotate import AnnotatorWindow
+    from sonarlab.labels.window import AnnotatorWindow
 
     def fake_show(window: AnnotatorWindow) -> None:
         ann = window.annotator

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sonarlab.cli.options import HALF_ANGLE_DEG, log_options, open_from, table_format_option
+from sonarlab.cli.options import HALF_ANGLE_DEG, bottom_option, log_options, open_from, table_format_option
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -134,7 +134,31 @@ def label() -> None:
 @click.option(
     "--half-angle", type=HALF_ANGLE_DEG, metavar="DEG", help="Half-width of the scanned sector in degrees."
 )
-@click.option("--start-scan", type=int, default=0, show_default=True, help="Index of the first scan shown.")
+@click.option(
+    "--order",
+    type=click.Choice(["time", "queue", "random"]),
+    help="Order of the scans: time, queue (the --queue file's rank order) or random (seeded by "
+    "--seed). Default: queue when --queue is given, else time.",
+)
+@click.option(
+    "--queue",
+    "queue_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="A queue CSV (log_sha256, t_ns rows in rank order), as `sonarlab label queue` writes.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of --order random.")
+@bottom_option(required=False)
+@click.option(
+    "--session-scale",
+    is_flag=True,
+    help="Start with one colour scale for the whole session (the median of the scans' own) "
+    "instead of each scan's; the c key switches.",
+)
+@click.option(
+    "--start-scan",
+    type=int,
+    help="Index of the first scan shown (default: the first scan of the order without a label).",
+)
 @log_options
 @click.pass_context
 def annotate_cmd(
@@ -145,18 +169,30 @@ def annotate_cmd(
     label_set: str,
     annotator: str | None,
     half_angle: float | None,
-    start_scan: int,
+    order: str | None,
+    queue_file: Path | None,
+    seed: int,
+    model_file: Path | None,
+    session_scale: bool,
+    start_scan: int | None,
     **options: Any,
 ) -> None:
     """Open a window to mark the pipe centre in each scan of LOG.
 
-    The current scan is drawn as a fan (across-track against depth, intensity in colour, the
-    sonar axis in red) with its neighbours below. Click the pipe centre to mark it; keys: n/p
-    next/previous, a absent, u unusable, z undo, s skip, q quit. Every mark is saved at once.
+    The scan is drawn twice, zoomed on the band that holds its echoes: as a fan (across-track
+    against depth, as the sonar saw it) and rectified (head angle against range), with the
+    echo profile of the ping under the cursor below. A click marks the pipe centre, snapped to
+    the echo under it (hold Shift to place it exactly); the previous scan's mark is drawn
+    dotted. Keys: n/p next/previous, a absent, u unusable, z undo, s skip, f full fan / echo
+    band, c scan / session colour scale, q quit. Every mark is saved at once, and the session
+    resumes at the first scan of the order without a label. With --bottom, eps and its side
+    are shown once a scan is marked, never before.
 
     \b
-    Example:
-      sonarlab label annotate dive.mcap --store labels.db --label-set first-pass --half-angle 40
+    Examples:
+      sonarlab label annotate dive.mcap --store labels.db --label-set first-pass
+      sonarlab label annotate dive.mcap --queue queue.csv --bottom bottom.json
+      sonarlab label annotate dive.mcap --order random --seed 7 --half-angle 40
     """
     import matplotlib as mpl  # noqa: PLC0415
 
@@ -166,20 +202,42 @@ def annotate_cmd(
             f"matplotlib's backend {backend!r} cannot open a window; "
             "run where a display is available, with e.g. MPLBACKEND=QtAgg or MPLBACKEND=TkAgg"
         )
-    from sonarlab.labels.annotate import Annotator, AnnotatorWindow  # noqa: PLC0415
-    from sonarlab.scans import assemble_scans  # noqa: PLC0415
+    from sonarlab.labels.annotate import annotate  # noqa: PLC0415
 
+    chosen = order or ("queue" if queue_file is not None else "time")
+    if chosen == "queue" and queue_file is None:
+        raise click.UsageError("--order queue needs --queue FILE (from `sonarlab label queue`)")
     opened = open_from(ctx, log, **options)
-    scans = list(assemble_scans(opened.pings(), None if half_angle is None else math.radians(half_angle)))
-    if not scans:
-        raise click.ClickException(f"{log}: the log holds no scans to annotate")
     with _store(store_path, create=True) as store:
-        sha = store.register_log(opened)
-        ann = Annotator(store, scans, sha, label_set=label_set, annotator=annotator)
-        ann.position = min(max(start_scan, 0), len(scans) - 1)
-        AnnotatorWindow(ann).show()
-        n = len(store.labels(sha, label_set))
-    click.echo(f"{n} of {len(scans)} scans of {log} are labelled in label set {label_set!r} ({store_path})")
+        try:
+            window = annotate(
+                opened,
+                store,
+                label_set=label_set,
+                annotator=annotator,
+                half_angle_rad=None if half_angle is None else math.radians(half_angle),
+                order=chosen,  # type: ignore[arg-type]
+                queue=queue_file,
+                seed=seed,
+                bottom=model_file,
+                session_scale=session_scale,
+            )
+        except ValueError as err:
+            raise click.ClickException(f"{log}: {err}") from err
+        ann = window.annotator
+        if start_scan is not None:
+            wanted = [i for i, k in enumerate(ann.order) if ann.scans.summaries[k].index == start_scan]
+            if not wanted:
+                window.close()
+                raise click.ClickException(f"{log}: no scan {start_scan} in this order; see `sonarlab scans`")
+            ann.position = wanted[0]
+            window.redraw()
+        window.show()
+        progress = ann.progress()
+    click.echo(
+        f"{progress.done} of {len(ann.order)} scans of {log} are labelled in label set {label_set!r} "
+        f"({store_path}); {progress.marks} marks this session"
+    )
 
 
 @label.command("import")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Final
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 import numpy.typing as npt
@@ -24,7 +24,7 @@ if TYPE_CHECKING:
 
     from sonarlab.types import Scan
 
-__all__ = ["FanGeometry", "draw_fan", "fan_geometry"]
+__all__ = ["FanGeometry", "draw_fan", "draw_rectified", "fan_geometry", "fan_limits"]
 
 _DEFAULT_WIDTH_RAD: Final = math.radians(1.0)
 """Angular width of a ping's cell when the scan's spacing cannot be measured (one ping)."""
@@ -44,12 +44,17 @@ class FanGeometry:
         values: float32 ``(rows, samples)`` intensities, NaN past each ping's ``n_samples`` and in
             gap rows.
         in_metres: False when the log gives no range step: the range unit is then one sample.
+        angle_edges_rad: float64 ``(rows + 1,)`` the rows' angular edges (scan convention), the
+            same for both views.
+        range_edges_m: float64 ``(samples + 1,)`` the samples' range edges (metres, or samples).
     """
 
     x: FloatArray
     y: FloatArray
     values: npt.NDArray[np.float32]
     in_metres: bool
+    angle_edges_rad: FloatArray
+    range_edges_m: FloatArray
 
 
 def fan_geometry(scan: Scan) -> FanGeometry:
@@ -101,17 +106,19 @@ def fan_geometry(scan: Scan) -> FanGeometry:
 
     x = np.sin(edges)[:, None] * r_edges[None, :]
     y = np.cos(edges)[:, None] * r_edges[None, :]
-    return FanGeometry(x, y, values, in_metres)
+    return FanGeometry(x, y, values, in_metres, np.asarray(edges, np.float64), r_edges)
 
 
 def draw_fan(
     ax: Axes,
     scan: Scan,
     *,
+    vmin: float | None = None,
     vmax: float | None = None,
     cmap: str = "viridis",
     axis_line: bool = True,
     pipe_angle_rad: float | None = None,
+    geometry: FanGeometry | None = None,
 ) -> QuadMesh:
     """Draw one scan as a fan of intensities in the scan plane.
 
@@ -124,10 +131,12 @@ def draw_fan(
     Args:
         ax: Axes to draw on; its labels, aspect (equal) and y direction (down) are set.
         scan: The scan to draw (at least one ping).
+        vmin: Bottom of the colour scale; None for the scan's smallest finite intensity.
         vmax: Top of the colour scale; None for the scan's largest finite intensity.
         cmap: A matplotlib colormap name.
         axis_line: Draw the sonar axis as a red line.
         pipe_angle_rad: The pipe centre's angle (scan convention: + = starboard), or None.
+        geometry: The scan's :func:`fan_geometry`, when the caller has it already.
 
     Returns:
         The :class:`~matplotlib.collections.QuadMesh` of intensities, for ``fig.colorbar``.
@@ -139,27 +148,22 @@ def draw_fan(
         >>> fig, ax = plt.subplots()  # doctest: +SKIP
         >>> fig.colorbar(draw_fan(ax, scan, pipe_angle_rad=0.1), ax=ax, label="intensity")
     """
-    fan = fan_geometry(scan)
+    fan = fan_geometry(scan) if geometry is None else geometry
     x, y, values, in_metres = fan.x, fan.y, fan.values, fan.in_metres
     masked = np.ma.masked_invalid(values)
     if vmax is None and masked.count():
         vmax = float(masked.max())
-    mesh = ax.pcolormesh(x, y, masked, cmap=cmap, vmax=vmax, shading="flat", rasterized=True)
+    mesh = ax.pcolormesh(x, y, masked, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat", rasterized=True)
     reach = float(np.hypot(x, y).max())
     if axis_line:
         ax.plot([0.0, 0.0], [0.0, reach], color="red", linewidth=1.5, label="sonar axis")
     if pipe_angle_rad is not None and math.isfinite(pipe_angle_rad):
-        from matplotlib import patheffects  # noqa: PLC0415
-
         ax.plot(
             [0.0, reach * math.sin(pipe_angle_rad)],
             [0.0, reach * math.cos(pipe_angle_rad)],
-            color="white",
-            linestyle="--",
-            linewidth=1.5,
             label="pipe centre",
-            # A dark edge keeps the white line visible on bright echoes and in the (white) legend.
-            path_effects=[patheffects.withStroke(linewidth=3.0, foreground="black")],
+            **_PIPE_STYLE,
+            path_effects=_pipe_edge(),
         )
     unit = "m" if in_metres else "samples"
     ax.set_xlabel(f"across-track ({unit}), starboard →")
@@ -168,3 +172,101 @@ def draw_fan(
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
     return mesh
+
+
+_PIPE_STYLE: Final[dict[str, Any]] = {"color": "white", "linestyle": "--", "linewidth": 1.5}
+
+
+def _pipe_edge() -> list[Any]:
+    """A dark edge that keeps the white pipe line visible on bright echoes and in a (white) legend."""
+    from matplotlib import patheffects  # noqa: PLC0415
+
+    return [patheffects.withStroke(linewidth=3.0, foreground="black")]
+
+
+def draw_rectified(
+    ax: Axes,
+    scan: Scan,
+    *,
+    vmin: float | None = None,
+    vmax: float | None = None,
+    cmap: str = "viridis",
+    axis_line: bool = True,
+    pipe_angle_rad: float | None = None,
+    geometry: FanGeometry | None = None,
+) -> QuadMesh:
+    """Draw one scan rectified: head angle across (degrees, starboard right), range down.
+
+    The same cells as :func:`draw_fan` (the same angular edges, gaps left blank), on a grid of
+    angle against range, so a pipe is as wide as the pings that see it wherever it lies in the
+    fan. The sonar axis is a red vertical line at 0; ``pipe_angle_rad`` a dashed one.
+
+    Args:
+        ax: Axes to draw on; its labels and y direction (range grows downward) are set.
+        scan: The scan to draw (at least one ping).
+        vmin: Bottom of the colour scale; None for the scan's smallest finite intensity.
+        vmax: Top of the colour scale; None for the scan's largest.
+        cmap: A matplotlib colormap name.
+        axis_line: Draw the sonar axis as a red line.
+        pipe_angle_rad: The pipe centre's angle (scan convention), or None.
+        geometry: The scan's :func:`fan_geometry`, when the caller has it already.
+
+    Returns:
+        The :class:`~matplotlib.collections.QuadMesh` of intensities.
+
+    Raises:
+        ValueError: if the scan has no pings.
+    """
+    fan = fan_geometry(scan) if geometry is None else geometry
+    masked = np.ma.masked_invalid(fan.values)
+    if vmax is None and masked.count():
+        vmax = float(masked.max())
+    degrees = np.degrees(fan.angle_edges_rad)
+    mesh = ax.pcolormesh(
+        degrees, fan.range_edges_m, masked.T, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat", rasterized=True
+    )
+    if axis_line:
+        ax.axvline(0.0, color="red", linewidth=1.5, label="sonar axis")
+    if pipe_angle_rad is not None and math.isfinite(pipe_angle_rad):
+        ax.axvline(
+            math.degrees(pipe_angle_rad), label="pipe centre", **_PIPE_STYLE, path_effects=_pipe_edge()
+        )
+    unit = "m" if fan.in_metres else "samples"
+    ax.set_xlabel("head angle (°), starboard →")
+    ax.set_ylabel(f"range ({unit})")
+    ax.set_xlim(float(degrees[0]), float(degrees[-1]))
+    ax.set_ylim(float(fan.range_edges_m[-1]), float(fan.range_edges_m[0]))
+    return mesh
+
+
+def fan_limits(
+    geometry: FanGeometry, top_m: float | None = None, bottom_m: float | None = None
+) -> tuple[float, float, float, float]:
+    """The part of a fan between two depths: ``(x_min, x_max, depth_top, depth_bottom)``.
+
+    Across track, the extent of the fan's cells that reach into the depth band; with no band
+    (None), the whole fan.
+
+    Args:
+        geometry: The scan's :func:`fan_geometry`.
+        top_m: Shallowest depth shown (metres, or samples), or None for the sonar.
+        bottom_m: Deepest depth shown, or None for the fan's deepest point.
+    """
+    x, y = geometry.x, geometry.y
+    top = float(y.min()) if top_m is None else float(top_m)
+    bottom = float(y.max()) if bottom_m is None else float(bottom_m)
+    # Cell corners in the band, and the points where the fan's radial edges cross its depths.
+    inside = (y >= top) & (y <= bottom)
+    xs = [x[inside]]
+    for row in (0, -1):
+        angle = float(geometry.angle_edges_rad[row])
+        if abs(angle) < math.pi / 2:
+            reach = float(geometry.range_edges_m[-1])
+            for depth in (top, bottom):
+                r = depth / max(math.cos(angle), 1e-9)
+                if r <= reach:
+                    xs.append(np.array([r * math.sin(angle)]))
+    across = np.concatenate(xs)
+    if not across.size:
+        return float(x.min()), float(x.max()), top, bottom
+    return float(across.min()), float(across.max()), top, bottom
