@@ -481,3 +481,44 @@ def test_annotate_opens_a_session_on_a_log_and_closes_what_it_opened(tmp_path: P
     again = annotate(DEMO, store_path, label_set="nb")
     assert again.annotator.position == 1  # resumed after the scan marked before
     again.close()
+
+
+# -- the command -------------------------------------------------------------------------------------
+
+
+def test_the_command_takes_an_order_and_a_queue(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from tests.conftest import run_cli
+
+    seen: list[tuple[int, ...]] = []
+
+    def fake_show(window: AnnotatorWindow) -> None:
+        seen.append(tuple(window.annotator.scans.summaries[k].index for k in window.annotator.order))
+        window.annotator.key("a")
+        window.close()
+
+    monkeypatch.setattr(mpl, "get_backend", lambda: "QtAgg")
+    monkeypatch.setattr(AnnotatorWindow, "show", fake_show)
+    store = str(tmp_path / "labels.db")
+    base = ["label", "annotate", str(DEMO), "--store", store]
+    out = run_cli(*base, "--order", "queue", ok=False)
+    assert "--order queue needs --queue FILE" in out
+    scans = list(assemble_scans(open_log(DEMO).pings()))
+    sha = open_log(DEMO).sha256()
+    queue = write_queue(
+        tmp_path / "q.csv",
+        [{"log_sha256": sha, "t_ns": scans[k].t_start_ns, "rank": r} for r, k in enumerate((4, 1, 7))],
+    )
+    out = run_cli(*base, "--queue", str(queue))
+    assert seen[-1] == (4, 1, 7)
+    assert "1 of 3 scans of" in out and "1 marks this session" in out
+    run_cli(*base, "--queue", str(queue))
+    assert seen[-1] == (4, 1, 7)  # the same order, resumed at scan 1
+    with LabelStore(store) as s:
+        assert sorted(s.labels(sha)["scan_index"].tolist()) == [1, 4]
+    run_cli(*base, "--order", "random", "--seed", "5")
+    assert sorted(seen[-1]) == list(range(len(scans))) and seen[-1] != tuple(range(len(scans)))
+    bad = write_queue(tmp_path / "bad.csv", [{"log_sha256": sha, "scan": 1}])
+    out = run_cli(*base, "--queue", str(bad), ok=False)
+    assert "bad.csv:1: no t_ns column" in out
+    out = run_cli(*base, "--start-scan", "99", ok=False)
+    assert "no scan 99 in this order" in out

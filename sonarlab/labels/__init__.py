@@ -3,11 +3,14 @@
 :class:`LabelStore` keeps labels of many logs, annotators and label sets in one SQLite file as
 append-only revisions (see :mod:`sonarlab.labels.store` for how revisions form chains);
 :mod:`sonarlab.labels.transfer` reads and writes CSV and JSON; :mod:`sonarlab.labels.annotate`
-holds the interactive annotator (matplotlib is imported only there, when it runs).
+holds the interactive annotator (matplotlib is imported only when it runs), and
+:func:`annotate` opens it: ``sl.labels.annotate(log, store=...)`` in a notebook or a script.
 """
 
 from __future__ import annotations
 
+# Eager, so that the function wins over its module's name (``sl.labels.annotate(...)``).
+from sonarlab.labels.annotate import annotate
 from sonarlab.labels.store import (
     HISTORY_COLUMNS,
     KINDS,
@@ -36,5 +39,6 @@ __all__ = [
     "Revision",
     "Side",
     "Source",
+    "annotate",
     "default_annotator",
 ]

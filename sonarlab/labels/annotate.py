@@ -319,6 +319,7 @@ class Annotator:
 
     def next(self) -> None:
         """Show the next scan of the order."""
+        self.refresh()  # another annotator may have written meanwhile
         if self.position + 1 < len(self.order):
             self.position += 1
             self.status = ""
@@ -327,6 +328,7 @@ class Annotator:
 
     def previous(self) -> None:
         """Show the previous scan of the order."""
+        self.refresh()
         if self.position > 0:
             self.position -= 1
             self.status = ""
