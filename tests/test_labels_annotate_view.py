@@ -522,3 +522,17 @@ def test_the_command_takes_an_order_and_a_queue(tmp_path: Path, monkeypatch: pyt
     assert "bad.csv:1: no t_ns column" in out
     out = run_cli(*base, "--start-scan", "99", ok=False)
     assert "no scan 99 in this order" in out
+
+
+def test_a_scan_left_behind_is_freed(store: LabelStore, survey_scans: list[Scan]) -> None:
+    """A session shows a thousand scans: what a redraw replaces must not stay alive."""
+    import gc
+    import weakref
+
+    _, window = window_of(store, survey_scans)
+    meshes = [weakref.ref(ax.collections[0]) for ax in (window.fan_ax, window.rect_ax)]
+    for _ in range(3):
+        window.annotator.next()
+        window.redraw()
+    gc.collect()
+    assert [m() for m in meshes] == [None, None]

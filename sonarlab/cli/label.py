@@ -14,7 +14,14 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import click
 
-from sonarlab.cli.options import HALF_ANGLE_DEG, bottom_option, log_options, open_from, table_format_option
+from sonarlab.cli.options import (
+    HALF_ANGLE_DEG,
+    bottom_option,
+    log_options,
+    open_from,
+    radians_or_none,
+    table_format_option,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -215,7 +222,7 @@ def annotate_cmd(
                 store,
                 label_set=label_set,
                 annotator=annotator,
-                half_angle_rad=None if half_angle is None else math.radians(half_angle),
+                half_angle_rad=radians_or_none(half_angle),
                 order=chosen,  # type: ignore[arg-type]
                 queue=queue_file,
                 seed=seed,

@@ -137,6 +137,7 @@ class AnnotatorWindow:
         self._cursor: tuple[float, float] | None = None
         self._geometry: FanGeometry | None = None
         self._cursor_artists: list[Any] = []
+        self._colourbar: Any = None
         self._owned: tuple[ScanIndex | None, LabelStore | None] = (None, None)
         fig.canvas.mpl_connect("button_press_event", self._on_click)
         fig.canvas.mpl_connect("key_press_event", self._on_key)
@@ -159,7 +160,7 @@ class AnnotatorWindow:
 
         ann = self.annotator
         scan, summary = ann.scan, ann.summary
-        for ax in (self.fan_ax, self.rect_ax, self.colourbar_ax, self.profile_ax):
+        for ax in (self.fan_ax, self.rect_ax, self.profile_ax):
             ax.cla()
         self._cursor_artists = []
         geometry = fan_geometry(scan)
@@ -195,8 +196,13 @@ class AnnotatorWindow:
         self.fan_ax.set_title("fan: as the sonar saw it", fontsize=9)
         self.rect_ax.set_title("rectified: head angle x range", fontsize=9)
         self.rect_ax.legend(loc="lower left", fontsize=7, framealpha=0.6)
-        colourbar = self.figure.colorbar(mesh, cax=self.colourbar_ax)
-        colourbar.set_label(INTENSITY_LABEL, fontsize=8)
+        # One colour bar for the session, pointed at each scan's mesh: a new one per scan would
+        # keep every old mesh alive through the callbacks it leaves on the figure.
+        if self._colourbar is None:
+            self._colourbar = self.figure.colorbar(mesh, cax=self.colourbar_ax)
+            self._colourbar.set_label(INTENSITY_LABEL, fontsize=8)
+        else:
+            self._colourbar.update_normal(mesh)
         self.colourbar_ax.set_title("session\nscale" if self.session_scale else "scan\nscale", fontsize=7)
         self.profile_ax.set_xlim(near, far)
         finite = scan.pings.intensities[np.isfinite(scan.pings.intensities)]

@@ -148,11 +148,8 @@ def draw_fan(
         >>> fig, ax = plt.subplots()  # doctest: +SKIP
         >>> fig.colorbar(draw_fan(ax, scan, pipe_angle_rad=0.1), ax=ax, label="intensity")
     """
-    fan = fan_geometry(scan) if geometry is None else geometry
-    x, y, values, in_metres = fan.x, fan.y, fan.values, fan.in_metres
-    masked = np.ma.masked_invalid(values)
-    if vmax is None and masked.count():
-        vmax = float(masked.max())
+    fan, masked, vmax = _cells(scan, geometry, vmax)
+    x, y, in_metres = fan.x, fan.y, fan.in_metres
     mesh = ax.pcolormesh(x, y, masked, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat", rasterized=True)
     reach = float(np.hypot(x, y).max())
     if axis_line:
@@ -172,6 +169,17 @@ def draw_fan(
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
     return mesh
+
+
+def _cells(
+    scan: Scan, geometry: FanGeometry | None, vmax: float | None
+) -> tuple[FanGeometry, np.ma.MaskedArray[Any, np.dtype[np.float32]], float | None]:
+    """The scan's geometry, its intensities with NaN masked, and the top of the colour scale."""
+    fan = fan_geometry(scan) if geometry is None else geometry
+    masked = np.ma.masked_invalid(fan.values)
+    if vmax is None and masked.count():
+        vmax = float(masked.max())
+    return fan, masked, vmax
 
 
 _PIPE_STYLE: Final[dict[str, Any]] = {"color": "white", "linestyle": "--", "linewidth": 1.5}
@@ -217,10 +225,7 @@ def draw_rectified(
     Raises:
         ValueError: if the scan has no pings.
     """
-    fan = fan_geometry(scan) if geometry is None else geometry
-    masked = np.ma.masked_invalid(fan.values)
-    if vmax is None and masked.count():
-        vmax = float(masked.max())
+    fan, masked, vmax = _cells(scan, geometry, vmax)
     degrees = np.degrees(fan.angle_edges_rad)
     mesh = ax.pcolormesh(
         degrees, fan.range_edges_m, masked.T, cmap=cmap, vmin=vmin, vmax=vmax, shading="flat", rasterized=True
