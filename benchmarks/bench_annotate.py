@@ -17,9 +17,10 @@ same for the clicks left where they were placed (no snap).
 ``memory``: a survey of ``--scans`` scans (the demo's settings, longer), written as MCAP; then,
 each in a fresh process, the peak resident memory of (a) holding every scan in memory, as the
 annotator did before (``list(assemble_scans(log.pings()))``), and (b) the annotator's index
-(:meth:`ScanIndex.build`) with a session walking every scan through the window (drawn with Agg,
-redrawn for each scan) in random order. Prints the peak RSS above the process's RSS after
-imports, and the times. The machine is shared: repeat the run and compare within one run.
+(:meth:`ScanIndex.build`) with a session walking every scan (or the first ``--walk`` of them)
+through the window (drawn with Agg, redrawn for each scan) in random order. Prints the peak RSS
+above the process's RSS after imports, and the times. The machine is shared: repeat the run and
+compare within one run.
 """
 
 from __future__ import annotations
@@ -102,7 +103,7 @@ def bench_snap(folder: Path) -> None:
     print(f"snap: {t_snap / clicks * 1e3:.2f} ms per click")
 
 
-def measure(mode: str, path: Path) -> dict[str, float]:
+def measure(mode: str, path: Path, walk: int | None = None) -> dict[str, float]:
     """Run in a fresh process: peak RSS (MiB) above the RSS after imports, and seconds."""
     import resource
 
@@ -146,13 +147,14 @@ def measure(mode: str, path: Path) -> dict[str, float]:
         out["n_scans"] = len(index)
         spill = index.spill_path
         out["spill_mib"] = (spill.stat().st_size if spill else 0) / 2**20
-        order = scan_order(index, "random", seed=0).positions
+        order = scan_order(index, "random", seed=0).positions[:walk]
         with tempfile.TemporaryDirectory() as folder, LabelStore(Path(folder) / "labels.db") as store:
             ann = Annotator(store, index, log.sha256(), order=order)
             fig = Figure(figsize=(14, 10), dpi=100)
             FigureCanvasAgg(fig)
             window = AnnotatorWindow(ann, figure=fig)
             t = time.perf_counter()
+            out["walked"] = len(order)
             for i in range(len(order)):
                 ann.position = i
                 window.redraw()
@@ -167,7 +169,7 @@ def measure(mode: str, path: Path) -> dict[str, float]:
     return out
 
 
-def bench_memory(folder: Path, n_scans: int) -> None:
+def bench_memory(folder: Path, n_scans: int, walk: int | None) -> None:
     from sonarlab.demo import DEMO_SEEDS
     from sonarlab.sim import simulate
 
@@ -180,6 +182,8 @@ def bench_memory(folder: Path, n_scans: int) -> None:
     )
     for mode in ("in-memory", "index"):
         command = [sys.executable, __file__, "_measure", mode, str(path)]
+        if walk is not None:
+            command += ["--walk", str(walk)]
         result = subprocess.run(command, capture_output=True, text=True, check=True)
         figures = json.loads(result.stdout.strip().splitlines()[-1])
         what = {
@@ -189,8 +193,8 @@ def bench_memory(folder: Path, n_scans: int) -> None:
         extra = (
             f"held intensities {figures['held_mib']:.0f} MiB"
             if mode == "in-memory"
-            else f"spill file {figures['spill_mib']:.0f} MiB, walk {figures['walk_s']:.1f} s "
-            f"({figures['walk_s'] / figures['n_scans'] * 1e3:.0f} ms a scan)"
+            else f"spill file {figures['spill_mib']:.0f} MiB, walk of {figures['walked']:.0f} scans "
+            f"{figures['walk_s']:.1f} s ({figures['walk_s'] / figures['walked'] * 1e3:.0f} ms a scan)"
         )
         print(
             f"  {what:<42} peak RSS +{figures['peak_above_imports_mib']:6.0f} MiB"
@@ -204,18 +208,20 @@ def main() -> None:
     sub.add_parser("snap")
     mem = sub.add_parser("memory")
     mem.add_argument("--scans", type=int, default=1000)
+    mem.add_argument("--walk", type=int, help="Scans the session walks through (default: all).")
     inner = sub.add_parser("_measure")
     inner.add_argument("mode")
     inner.add_argument("path", type=Path)
+    inner.add_argument("--walk", type=int)
     args = parser.parse_args()
     if args.what == "_measure":
-        print(json.dumps(measure(args.mode, args.path)))
+        print(json.dumps(measure(args.mode, args.path, args.walk)))
         return
     with tempfile.TemporaryDirectory() as folder:
         if args.what == "snap":
             bench_snap(Path(folder))
         else:
-            bench_memory(Path(folder), args.scans)
+            bench_memory(Path(folder), args.scans, args.walk)
 
 
 if __name__ == "__main__":
