@@ -36,6 +36,7 @@ from sonarlab.io.writers import convert, write_pings
 from sonarlab.quantize import QuantileQuantizer, UniformQuantizer, VectorQuantizer
 from sonarlab.replay import fit_bottom, replay
 from sonarlab.scans import assemble_scans, scan_table
+from sonarlab.tune import TuneResult, tune  # eager: the function wins over its module's name
 from sonarlab.types import (
     FieldMapping,
     LogInfo,
@@ -87,6 +88,7 @@ __all__ = [
     "ScanResult",
     "SonarlabError",
     "TopicInfo",
+    "TuneResult",
     "UniformQuantizer",
     "UnsupportedFormatError",
     "UnsupportedMessageError",
@@ -105,5 +107,6 @@ __all__ = [
     "report",
     "scan_table",
     "sim",
+    "tune",
     "write_pings",
 ]

@@ -818,4 +818,11 @@ def _provenance(data: Mapping[str, Any]) -> Provenance:
         exclusion=str(data["exclusion"]),
         n_adaptations=int(data["n_adaptations"]),
         fitted_with=str(data["fitted_with"]),
+        tuning=_tuning(data.get("tuning")),  # written since the tuning search (absent before)
     )
+
+
+def _tuning(value: object) -> Mapping[str, Any] | None:
+    if value is None:
+        return None
+    return _mapping(value, "provenance.tuning")

@@ -358,6 +358,8 @@ class Provenance:
         exclusion: How pings were left out: ``none``, ``callable``, or the labels used.
         n_adaptations: Adaptive updates of p1 applied since fitting.
         fitted_with: sonarlab version that fitted the model.
+        tuning: For a model chosen by :func:`sonarlab.tune`, the search behind it (JSON-safe:
+            the space, the folds, every configuration's scores, the committee); None otherwise.
     """
 
     source_sha256: str | None
@@ -367,6 +369,7 @@ class Provenance:
     exclusion: str = "none"
     n_adaptations: int = 0
     fitted_with: str = __version__
+    tuning: Mapping[str, Any] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe dict."""
@@ -379,4 +382,5 @@ class Provenance:
             "exclusion": self.exclusion,
             "n_adaptations": self.n_adaptations,
             "fitted_with": self.fitted_with,
+            "tuning": None if self.tuning is None else dict(self.tuning),
         }
