@@ -18,7 +18,7 @@ from sonarlab.evaluate import evaluate, wilson_interval
 from sonarlab.quantize import QUANTIZER_KINDS
 from sonarlab.tune.candidates import Candidates, candidates
 from sonarlab.tune.result import CommitteeMember, Estimate, FoldKind, TuneResult
-from sonarlab.tune.space import DEFAULT_CONFIGURATION, Configuration, SearchSpace
+from sonarlab.tune.space import Configuration, SearchSpace
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -35,7 +35,7 @@ def _rank_keys(configs: Sequence[Configuration]) -> list[IntArray]:
     halves = sorted({c.half_angle_deg for c in configs if c.half_angle_deg is not None}, reverse=True)
     ha_rank: dict[float | None, int] = {None: 0, **{h: i + 1 for i, h in enumerate(halves)}}
     return [
-        np.array([c != DEFAULT_CONFIGURATION for c in configs], dtype=np.int64),
+        np.array([not c.is_default for c in configs], dtype=np.int64),
         np.array([len(c.features) for c in configs], dtype=np.int64),
         np.array([c.n_symbols for c in configs], dtype=np.int64),
         np.array([DIVERGENCES.index(c.divergence) for c in configs], dtype=np.int64),
@@ -190,7 +190,7 @@ def select(
             "n_no_eps": int(no_eps[i]),
             "fold_min": float(fold_agreement[i].min()),
             "fold_max": float(fold_agreement[i].max()),
-            "default": c == DEFAULT_CONFIGURATION,
+            "default": c.is_default,
         }
         for f in range(n_fold):
             row[f"fold{f}_correct"] = int(per_fold[i, f])

@@ -18,6 +18,7 @@ from sonarlab.quantize import DEFAULT_KIND, DEFAULT_SYMBOLS, QUANTIZER_KINDS, Qu
 __all__ = [
     "AUTO_HALF_ANGLE_FRACTIONS",
     "DEFAULT_CONFIGURATION",
+    "DEFAULT_FEATURE_ORDER",
     "DEFAULT_SYMBOL_CHOICES",
     "Configuration",
     "Group",
@@ -73,6 +74,17 @@ class Configuration:
             object.__setattr__(self, "half_angle_deg", h)
 
     @property
+    def is_default(self) -> bool:
+        """Whether this is sonarlab's default configuration (the features in any order)."""
+        d = DEFAULT_CONFIGURATION
+        return set(self.features) == set(d.features) and (
+            self.quantizer,
+            self.n_symbols,
+            self.divergence,
+            self.half_angle_deg,
+        ) == (d.quantizer, d.n_symbols, d.divergence, d.half_angle_deg)
+
+    @property
     def name(self) -> str:
         """One line, e.g. ``ewidth+decay+kurtosis vq L=8 kl full``."""
         return (
@@ -116,6 +128,11 @@ class Configuration:
 
 DEFAULT_CONFIGURATION: Final = Configuration(DEFAULT_FEATURES)
 """sonarlab's defaults: ``ewidth``, ``decay``, ``kurtosis``; k-means codebook; L = 8; kl; no crop."""
+DEFAULT_FEATURE_ORDER: Final[tuple[FeatureName, ...]] = (
+    *DEFAULT_FEATURES,
+    *(f for f in FEATURE_NAMES if f not in DEFAULT_FEATURES),
+)
+"""The seven features, sonarlab's default ones first: the order feature sets are named in."""
 
 Group = tuple[tuple[FeatureName, ...], QuantizerKind, int, float | None]
 
@@ -125,7 +142,8 @@ class SearchSpace:
     """The configurations :func:`tune` may try.
 
     Attributes:
-        features: Features the sets are drawn from.
+        features: Features the sets are drawn from, in the order sets name them (default: all
+            seven, sonarlab's default features first).
         min_features: Fewest features in a set (>= 1).
         max_features: Most features in a set (>= min_features).
         quantizers: Quantizer kinds.
@@ -140,7 +158,7 @@ class SearchSpace:
     it: such configurations repeat a smaller set and are left out of the space.
     """
 
-    features: tuple[FeatureName, ...] = FEATURE_NAMES
+    features: tuple[FeatureName, ...] = DEFAULT_FEATURE_ORDER
     min_features: int = 1
     max_features: int = 3
     quantizers: tuple[QuantizerKind, ...] = QUANTIZER_KINDS
@@ -242,12 +260,9 @@ def sample(space: SearchSpace, budget: int, seed: int) -> list[Configuration]:
     """
     groups = space.groups()
     divs = space.divergences
-    default = (
-        DEFAULT_CONFIGURATION.features,
-        DEFAULT_CONFIGURATION.quantizer,
-        DEFAULT_CONFIGURATION.n_symbols,
+    first = next(
+        (i for i, g in enumerate(groups) if Configuration(*g[:3], half_angle_deg=g[3]).is_default), None
     )
-    first = next((i for i, g in enumerate(groups) if g[:3] == default and g[3] is None), None)
     if len(groups) * len(divs) <= budget:
         chosen = list(range(len(groups)))
     else:
