@@ -20,7 +20,7 @@ from typing import Any
 import click
 
 from sonarlab._version import __version__
-from sonarlab.cli import demo, evaluate, label, logs, model, plot, report, sim
+from sonarlab.cli import demo, evaluate, label, logs, model, plot, report, sim, tune
 from sonarlab.errors import DataWarning, SonarlabError
 
 __all__ = ["SonarlabGroup", "main"]
@@ -116,3 +116,4 @@ for _command in (
     demo.demo,
 ):
     main.add_command(_command)
+main.add_command(tune.tune_cmd)

@@ -61,6 +61,13 @@ if TYPE_CHECKING:
     help="Write the metrics as CSV: one row for all scans and one per |pipe angle| bin, with "
     "counts, agreement and interval (a row per divergence too with --compare).",
 )
+@click.option(
+    "--queue",
+    "queue_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="The queue the labels were made from (`sonarlab label queue`): an evaluation queue's "
+    "labelled prefix is used, an unbiased sample; a tuning queue is recorded as biased. Kept in --json.",
+)
 @log_options
 @click.pass_context
 def evaluate_cmd(
@@ -77,6 +84,7 @@ def evaluate_cmd(
     json_file: Path | None,
     csv_file: Path | None,
     metrics_file: Path | None,
+    queue_file: Path | None,
     **options: Any,
 ) -> None:
     """Compare the sign of eps with the labelled pipe side (the paper's sea-trial statistics).
@@ -90,6 +98,7 @@ def evaluate_cmd(
       sonarlab evaluate dive.mcap --labels labels.db --bottom bottom.json --json metrics.json
       sonarlab evaluate dive.mcap --labels labels.db --bottom bottom.json --metrics-csv metrics.csv
       sonarlab evaluate dive.mcap --labels labels.db --label-set alice --bottom bottom.json --compare
+      sonarlab evaluate dive.mcap --labels labels.db --bottom tuned.json --queue eval-queue.csv
     """
     from sonarlab import __version__  # noqa: PLC0415
     from sonarlab.criterion import BottomModel  # noqa: PLC0415
@@ -101,10 +110,17 @@ def evaluate_cmd(
     opened = open_from(ctx, log, **options)
     sha = opened.sha256()
     labels = checked_labels(labels_file, log, sha, label_set)
+    sample = None
+    if queue_file is not None:
+        from sonarlab.labels.queue import queue_sample, read_queue  # noqa: PLC0415
+
+        labels, sample = queue_sample(read_queue(queue_file), labels, log_sha256=sha)
     results = replay_for(ctx, opened, model, half_angle, opts)
     dead_band_rad = math.radians(dead_band)
     ev = evaluate(results, labels, label_set=label_set, dead_band_rad=dead_band_rad)
     click.echo(ev.headline())
+    if sample is not None:
+        click.echo(("" if sample.unbiased else "warning: ") + sample.describe(), err=not sample.unbiased)
     click.echo(
         f"{ev.n_scans} scans, {ev.n_labelled} labelled, {ev.n_evaluated} evaluable; "
         f"Spearman(eps, pipe angle) = {'-' if math.isnan(ev.spearman) else f'{ev.spearman:+.2f}'}"
@@ -147,6 +163,7 @@ def evaluate_cmd(
             "half_angle_deg": half_angle,
             "dead_band_deg": dead_band,
             "criterion": opts.to_dict(),
+            "label_queue": None if sample is None else {"path": str(queue_file), **sample.to_dict()},
         }
         if side_by_side is not None:
             data["divergences"] = [

@@ -395,3 +395,157 @@ def stats_cmd(
         else:
             click.echo("  RMS angle diff    - (no scan with an angle in both)")
         click.echo(f"  kinds differ      {result.n_kind_mismatch}")
+
+
+@label.command("queue")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@click.option(
+    "--bottom",
+    "model_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Reference bottom model: its bootstrap interval of eps ranks the scans (default: --tuned's).",
+)
+@click.option(
+    "--tuned",
+    "tuned_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="Model from `sonarlab tune`: its committee of leading configurations votes on each scan.",
+)
+@click.option(
+    "--purpose",
+    type=click.Choice(["tuning", "evaluation"]),
+    default="tuning",
+    show_default=True,
+    help="tuning: where the committee disagrees first; evaluation: a seeded random order "
+    "stratified over time, for an unbiased agreement.",
+)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    required=True,
+    help="The queue (CSV), one row per scan in rank order.",
+)
+@click.option(
+    "--store",
+    "store_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=DEFAULT_STORE,
+    show_default=True,
+    help="Label store whose labelled scans a tuning queue leaves out (an evaluation queue marks them); "
+    "none is used when the file does not exist.",
+)
+@_label_set_option(None)
+@click.option(
+    "--half-angle",
+    type=click.FloatRange(0.0, 180.0, min_open=True),
+    metavar="DEG",
+    help="Half-width of the scanned sector in degrees (default: the tuned configuration's).",
+)
+@click.option(
+    "--bootstrap",
+    type=click.IntRange(min=1),
+    default=200,
+    show_default=True,
+    help="Bootstrap replicates of the reference model's eps (tuning).",
+)
+@click.option(
+    "--committee",
+    "committee_size",
+    type=click.IntRange(min=1),
+    help="Use only the first N members of --tuned's committee (default: all).",
+)
+@click.option(
+    "--strata", type=click.IntRange(min=1), default=10, show_default=True, help="Runs of time (evaluation)."
+)
+@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True, help="Seed of the order.")
+@log_options
+@click.pass_context
+def queue_cmd(
+    ctx: click.Context,
+    /,
+    logs: tuple[Path, ...],
+    model_file: Path | None,
+    tuned_file: Path | None,
+    purpose: str,
+    output: Path,
+    store_path: Path,
+    label_set: str | None,
+    half_angle: float | None,
+    bootstrap: int,
+    committee_size: int | None,
+    strata: int,
+    seed: int,
+    **options: Any,
+) -> None:
+    """Rank the scans of LOGS for labelling: for tuning, or for evaluation.
+
+    For tuning, the scans where the leading configurations of a `sonarlab tune` board disagree
+    on the sign of eps come first (query by committee), then those whose bootstrap interval of
+    eps straddles 0; labelled scans are left out. For evaluation, every scan in a seeded uniform
+    random order stratified over time: the agreement on a prefix of it estimates the log's,
+    where one on hand-picked hard scans would not (`sonarlab evaluate --queue` records which).
+    `sonarlab label annotate --order queue` presents the scans in this order.
+
+    \b
+    Example:
+      sonarlab label queue dive.mcap --bottom tuned.json --tuned tuned.json -o queue.csv
+      sonarlab label queue dive.mcap --purpose evaluation --seed 1 -o eval-queue.csv
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.labels.queue import evaluation_queue, tuning_queue, write_queue  # noqa: PLC0415
+    from sonarlab.tune import TuneResult  # noqa: PLC0415
+
+    if output.suffix.lower() != ".csv":
+        raise click.ClickException(f"{output}: write the queue as a .csv file")
+    opened = [open_from(ctx, p, **options) for p in logs]
+    labels = None
+    if store_path.exists():
+        with _store(store_path) as store:
+            labels = store.labels(None, label_set)
+    tuned = None if tuned_file is None else TuneResult.load(tuned_file)
+    if half_angle is None and tuned is not None and tuned.chosen.half_angle_deg is not None:
+        half_angle = tuned.chosen.half_angle_deg
+    rad = None if half_angle is None else math.radians(half_angle)
+    what = f"{sum(1 for _ in opened)} log{'s' if len(opened) > 1 else ''}"
+    if purpose == "evaluation":
+        queue = evaluation_queue(opened, half_angle_rad=rad, labels=labels, strata=strata, seed=seed)
+        write_queue(queue, output)
+        n_done = int(queue["labelled"].sum())
+        click.echo(
+            f"wrote {output}: {len(queue)} scans of {what} in a random order stratified over "
+            f"{min(strata, max(len(queue), 1))} runs of time (seed {seed})"
+            + (f"; {n_done} already labelled" if n_done else "")
+        )
+        click.echo(f"label from the top, then: sonarlab evaluate LOG ... --queue {output}")
+        return
+    if model_file is None and tuned_file is None:
+        raise click.ClickException(
+            "a tuning queue needs a model: give --tuned TUNED.json (from `sonarlab tune`) "
+            "and/or --bottom MODEL"
+        )
+    model = BottomModel.load(model_file) if model_file is not None else (tuned.model if tuned else None)
+    assert model is not None
+    committee = () if tuned is None else tuned.committee[:committee_size]
+    queue = tuning_queue(
+        opened,
+        model,
+        committee=committee,
+        half_angle_rad=rad,
+        labels=labels,
+        bootstrap=bootstrap,
+        seed=seed,
+        progress=not ctx.obj["quiet"],
+    )
+    write_queue(queue, output)
+    split = int((queue["disagreement"] > 0).sum())
+    straddle = int(((queue["disagreement"] == 0) & (queue["ambiguity"] > 0.5)).sum())
+    voters = (
+        f"the committee of {len(committee)} from {tuned_file} disagrees on {split}, " if committee else ""
+    )
+    click.echo(
+        f"wrote {output}: {len(queue)} unlabelled scans of {what} for tuning; {voters}"
+        f"the bootstrap interval of eps straddles 0 on {straddle} {'more' if committee else ''}".rstrip()
+    )
+    if not committee:
+        click.echo("no --tuned committee: the scans are ranked by the bootstrap interval alone", err=True)

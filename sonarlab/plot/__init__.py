@@ -9,7 +9,8 @@ is imported only when a figure is made, so importing this package stays cheap.
 - :func:`profiles`: example profiles from the pipe and from the seabed (Figs. 3, 4);
 - :func:`hist`: the half-scan histograms ``v+``, ``v-`` and ``p̂1``;
 - :func:`series`: eps over time with the labels;
-- :func:`track`, :func:`tracking_error`: simulated runs (Figs. 10-15).
+- :func:`track`, :func:`tracking_error`: simulated runs (Figs. 10-15);
+- :func:`board`: the leaderboard of :func:`sonarlab.tune`, agreement with intervals.
 """
 
 from __future__ import annotations
@@ -17,5 +18,6 @@ from __future__ import annotations
 from sonarlab.plot.evaluation import eps_angle, series
 from sonarlab.plot.scan import hist, profiles, scan
 from sonarlab.plot.sim import track, tracking_error
+from sonarlab.plot.tune import board
 
-__all__ = ["eps_angle", "hist", "profiles", "scan", "series", "track", "tracking_error"]
+__all__ = ["board", "eps_angle", "hist", "profiles", "scan", "series", "track", "tracking_error"]
