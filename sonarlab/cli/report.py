@@ -53,6 +53,12 @@ from sonarlab.cli.options import (
     show_default=True,
     help="Misses per log drawn as scan images.",
 )
+@click.option(
+    "--tuned",
+    "tuned_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="A model from `sonarlab tune`: add its leaderboard and both estimates to the index.",
+)
 @log_options
 @click.pass_context
 def report_cmd(
@@ -68,6 +74,7 @@ def report_cmd(
     half_angle: float | None,
     dead_band: float,
     max_miss_images: int,
+    tuned_file: Path | None,
     **options: Any,
 ) -> None:
     """Build an HTML report over a campaign of logs: an index and one page per log.
@@ -83,6 +90,7 @@ def report_cmd(
       sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report --jobs 4
       sonarlab report dives/*.mcap --labels labels.db --bottom bottom.json --out report \\
           --scheduler tcp://10.0.0.5:8786
+      sonarlab report dives/*.mcap --labels labels.db --bottom tuned.json --tuned tuned.json --out report
     """
     from sonarlab.report import build  # noqa: PLC0415
 
@@ -103,6 +111,7 @@ def report_cmd(
         topic=topic,
         mounting=mount,
         mapping=mapping,
+        tuned_path=tuned_file,
     )
     text = index.read_text(encoding="utf-8")
     failed = text.count('<tr class="failed">')

@@ -101,8 +101,8 @@ def committee_order(
     ``disagreement = 1 - |right - left| / (right + left)`` over the members with a finite,
     non-zero eps (0 when fewer than two have one), in [0, 1]: 1 when the committee is split
     evenly. ``ambiguity = 1 / (1 + |m| / w)`` with ``m`` and ``w`` the centre and half-width of
-    the interval: above 1/2 exactly when the interval straddles 0, 1 when 0 is its centre, 0
-    without an interval. Scans are ordered by disagreement, then ambiguity, both decreasing
+    the interval: above 1/2 exactly when the interval straddles 0 (or is ``[0, 0]``), 1 when 0
+    is its centre, 0 without an interval. Scans are ordered by disagreement, then ambiguity, both decreasing
     (ties: the earlier scan first).
 
     Args:

@@ -436,6 +436,7 @@ def build(
     topic: str | None = None,
     mounting: Mounting | None = None,
     mapping: FieldMapping | None = None,
+    tuned_path: str | os.PathLike[str] | None = None,
 ) -> Path:
     """Build the campaign report: ``out_dir/index.html`` and one page per log.
 
@@ -456,6 +457,7 @@ def build(
         topic: Topic to read, for containers that hold several.
         mounting: Mounting for every log; None: each log's own.
         mapping: Field mapping for every log; None: the built-in ones.
+        tuned_path: A model written by ``sonarlab tune``: the index gets its leaderboard.
 
     Returns:
         The path of ``index.html``.
@@ -488,6 +490,11 @@ def build(
     labels_abs = str(Path(labels_path).resolve())
     bottom_abs = str(Path(bottom_path).resolve())
     BottomModel.load(bottom_abs)
+    tuned = None
+    if tuned_path is not None:
+        from sonarlab.tune import TuneResult  # noqa: PLC0415
+
+        tuned = {"path": str(Path(tuned_path).resolve()), **TuneResult.load(tuned_path).summary()}
     with LabelStore(labels_abs, read_only=True) as store:
         sets = store.label_sets()
     if label_set is not None and label_set not in sets:
@@ -523,7 +530,7 @@ def build(
             bar.update()
     ordered = [pages[t.slug] for t in tasks]
     index = out / "index.html"
-    index.write_text(_index_html(ordered, tasks, bottom_abs, labels_abs, label_set), encoding="utf-8")
+    index.write_text(_index_html(ordered, tasks, bottom_abs, labels_abs, label_set, tuned), encoding="utf-8")
     return index
 
 
@@ -537,7 +544,12 @@ def _write_page(out: Path, page: LogPage) -> None:
 
 
 def _index_html(
-    pages: Sequence[LogPage], tasks: Sequence[LogTask], bottom: str, labels: str, label_set: str | None
+    pages: Sequence[LogPage],
+    tasks: Sequence[LogTask],
+    bottom: str,
+    labels: str,
+    label_set: str | None,
+    tuned: Mapping[str, Any] | None = None,
 ) -> str:
     from sonarlab.evaluate import wilson_interval  # noqa: PLC0415
 
@@ -576,6 +588,7 @@ def _index_html(
             bottom_sha256=file_sha256(bottom),
             labels=labels,
             configuration=configuration,
+            tuned=tuned,
             generated=datetime.now(UTC).strftime("%Y-%m-%d %H:%M:%S UTC"),
         )
     )

@@ -162,6 +162,22 @@ class TuneResult:
         else:
             raise ConfigError(f"{target}: write the leaderboard as .csv or .json")
 
+    def summary(self, top: int = 20) -> dict[str, Any]:
+        """What a report shows: both estimates, the protocol and the board's first ``top`` rows."""
+        cols = ["rank", "configuration", "n_correct", "n_scored", "agreement", "ci_low", "ci_high", "default"]
+        return {
+            "chosen": self.chosen.name,
+            "board_max": self.board_max.to_dict(),
+            "nested": self.nested.to_dict(),
+            "better_than_chance": self.better_than_chance,
+            "fold_kind": self.fold_kind,
+            "n_folds": len(self.folds),
+            "n_configurations": len(self.board),
+            "space_size": self.settings.get("space_size"),
+            "label_set": self.settings.get("label_set"),
+            "rows": _records(self.board.head(top)[cols]),
+        }
+
     def to_dict(self) -> dict[str, Any]:
         """The tuning record (JSON-safe): what ``provenance.tuning`` of :attr:`model` holds."""
         shas = list(dict.fromkeys(self.units["log_sha256"].tolist()))
