@@ -172,7 +172,9 @@ def test_a_tuning_queue_leaves_labelled_scans_out_and_puts_the_committee_split_f
     assert np.allclose(dis, 1 - np.abs(right - left) / (right + left))
 
 
-def test_without_a_committee_the_bootstrap_alone_ranks(tuned: tuple[sl.Log, TuneResult, list[sl.Log]]) -> None:
+def test_without_a_committee_the_bootstrap_alone_ranks(
+    tuned: tuple[sl.Log, TuneResult, list[sl.Log]],
+) -> None:
     _, result, dives = tuned
     queue = tuning_queue(dives[1], result.model, bootstrap=50)
     assert (queue["disagreement"] == 0).all()
@@ -230,8 +232,14 @@ def _queue(n: int = 6, purpose: str = "evaluation") -> pd.DataFrame:
     ("edit", "match"),
     [
         (lambda q: q.drop(columns=["t_ns"]), r"q\.csv:1: not a label queue: no column\(s\) t_ns"),
-        (lambda q: q.assign(purpose=["tuning"] + ["evaluation"] * 5), r"q\.csv:3: purpose 'evaluation' differs"),
-        (lambda q: q.assign(purpose="training"), r"q\.csv:2: purpose 'training' is not one of tuning, evaluation"),
+        (
+            lambda q: q.assign(purpose=["tuning"] + ["evaluation"] * 5),
+            r"q\.csv:3: purpose 'evaluation' differs",
+        ),
+        (
+            lambda q: q.assign(purpose="training"),
+            r"q\.csv:2: purpose 'training' is not one of tuning, evaluation",
+        ),
         (lambda q: q.assign(rank=[1, 2, 4, 3, 5, 6]), r"q\.csv:4: rank 4 where 3 was expected"),
         (lambda q: q.assign(log_sha256=[SHA] * 5 + ["abc"]), r"q\.csv:7: log_sha256 'abc' is not a SHA-256"),
         (lambda q: q.assign(t_ns=q["t_ns"].astype(object).where(q.index != 1, "soon")), r"q\.csv:3: t_ns"),
