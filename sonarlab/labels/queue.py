@@ -43,6 +43,7 @@ import numpy as np
 import numpy.typing as npt
 
 from sonarlab.errors import ConfigError
+from sonarlab.tune.candidates import ScanTimes
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -174,19 +175,21 @@ def _scan_table(logs: Sequence[Log], half_angle_rad: float | None) -> pd.DataFra
     return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(ALL_COLUMNS))
 
 
+def _times(rows: pd.DataFrame) -> ScanTimes:
+    """The scans of queue rows of one log, in time order, as :class:`~sonarlab.tune.ScanTimes`."""
+    start = rows["t_start_ns"].to_numpy(np.int64)
+    return ScanTimes(np.arange(start.size, dtype=np.int64), start, rows["t_end_ns"].to_numpy(np.int64))
+
+
 def _labelled(table: pd.DataFrame, labels: pd.DataFrame | None) -> BoolArray:
     """Whether a current label falls in each scan of the table (any kind, by log and time)."""
     out = np.zeros(len(table), bool)
     if labels is None or not len(labels):
         return out
     for sha, rows in table.groupby("log_sha256", sort=False):
-        lab = labels[labels["log_sha256"] == sha]["t_ns"].to_numpy(np.int64)
-        start = rows["t_start_ns"].to_numpy(np.int64)
-        end = rows["t_end_ns"].to_numpy(np.int64)
-        at = np.searchsorted(start, lab, side="right") - 1
-        ok = (at >= 0) & (lab <= end[np.clip(at, 0, None)])
+        at = _times(rows).holding(labels[labels["log_sha256"] == sha]["t_ns"].to_numpy(np.int64))
         hit = np.zeros(len(rows), bool)
-        hit[at[ok]] = True
+        hit[at[at >= 0]] = True
         out[rows.index.to_numpy()] = hit
     return out
 
@@ -240,7 +243,6 @@ def tuning_queue(
         ConfigError: ``bootstrap`` < 1.
     """
     from sonarlab.replay import replay  # noqa: PLC0415
-    from sonarlab.tune import ScanTimes  # noqa: PLC0415
 
     if isinstance(bootstrap, bool) or not isinstance(bootstrap, int) or bootstrap < 1:
         raise ConfigError(f"a tuning queue needs a bootstrap of >= 1 replicates, got {bootstrap!r}")
@@ -496,12 +498,8 @@ def queue_sample(
     for sha, group in rows.groupby("log_sha256", sort=False):
         mine = np.flatnonzero((lab["log_sha256"] == sha).to_numpy())
         by_time = group.sort_values("t_start_ns")
-        start = by_time["t_start_ns"].to_numpy(np.int64)
-        end = by_time["t_end_ns"].to_numpy(np.int64)
-        t = lab["t_ns"].to_numpy(np.int64)[mine]
-        at = np.searchsorted(start, t, side="right") - 1
-        ok = (at >= 0) & (t <= end[np.clip(at, 0, None)])
-        holder[mine[ok]] = by_time.index.to_numpy()[at[ok]]
+        at = _times(by_time).holding(lab["t_ns"].to_numpy(np.int64)[mine])
+        holder[mine[at >= 0]] = by_time.index.to_numpy()[at[at >= 0]]
     labelled = np.zeros(len(rows), bool)
     labelled[holder[holder >= 0]] = True
     before = (
