@@ -316,6 +316,8 @@ def test_bad_labels_and_options(world: World, one_or_two: Candidates) -> None:
         select(one_or_two, world.labels(), n_folds=1)
     with pytest.raises(ConfigError, match="lack a log_sha256 column"):
         select(one_or_two, world.labels().drop(columns=["log_sha256"]))
+    with pytest.raises(ConfigError, match=r"dive0\.mcap is the same log as .*dive0\.mcap \(the same SHA"):
+        candidates([*world.logs(1), *world.logs(1)], sl.open_log(world.bottom))
     with pytest.raises(ConfigError, match="the budget must be an integer >= 1"):
         candidates(world.logs(1), sl.open_log(world.bottom), budget=0)
     with pytest.raises(ModelError, match="the bottom stretch holds no pings"):

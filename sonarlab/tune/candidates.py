@@ -143,7 +143,7 @@ def candidates(
         The :class:`Candidates`.
 
     Raises:
-        ConfigError: no logs, a budget < 1, or an empty space.
+        ConfigError: no logs, a log given twice (by content), a budget < 1, or an empty space.
         ModelError: the bottom stretch holds no pings.
     """
     from tqdm import tqdm  # noqa: PLC0415
@@ -152,6 +152,14 @@ def candidates(
         raise ConfigError("tune needs at least one log")
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
         raise ConfigError(f"the budget must be an integer >= 1 configurations, got {budget!r}")
+    seen: dict[str, str] = {}
+    for i, log in enumerate(logs):
+        first = seen.setdefault(log.sha256(), str(log.path))
+        if len(seen) <= i:  # this log's SHA-256 was seen before
+            raise ConfigError(
+                f"{log.path} is the same log as {first} (the same SHA-256): its labels would count twice",
+                hint="give each log once",
+            )
     space = SearchSpace() if space is None else space
     lo, hi = bottom_scans if bottom_scans is not None else (None, None)
 
