@@ -4,11 +4,14 @@ Usage: ``python benchmarks/bench_queue.py [--seeds 5] [--logs 3] [--scans 150] [
 [--batch 10] [--start 10]``
 
 For each seed, simulates a bottom-only pass and ``--logs`` survey passes of ``--scans`` scans
-(sonarlab's simulator, the survey scenario: a partly buried pipe, sway, fully developed
-speckle), whose per-scan truth is the oracle annotator. The candidates (``--budget``
-configurations of the default space, drawn with the seed) are fitted and replayed once; the
-**best** is the configuration with the highest agreement on every scan's truth, and a choice is
-good when its agreement on every scan is within 2 points of the best's.
+(sonarlab's simulator, the survey scenario: sway, fully developed speckle) made harder than the
+scenario's defaults (``HARDER``: the pipe 60% buried, its echo weaker and more like the
+seabed's, more noise), where the configurations differ widely (the script prints, per seed, the
+best, median and default configuration's agreement), and whose per-scan truth is the oracle
+annotator. The candidates (``--budget`` configurations of the default space, drawn with the
+seed) are fitted and replayed once; the **best** is the configuration with the highest
+agreement on every scan's truth, and a choice is good when its agreement on every scan is
+within 2 points of the best's.
 
 Two annotators then label ``--batch`` scans at a time, and after each batch ``tune`` chooses on
 the labels so far:
@@ -36,6 +39,9 @@ from tempfile import TemporaryDirectory
 
 import numpy as np
 import pandas as pd
+
+HARDER = {"burial": 0.6, "pipe_reflectivity": 110.0, "pipe_decay_m": 0.06, "noise_level": 4.0}
+"""Survey parameters of the benchmark (the default survey is easy: there 10 random labels do)."""
 
 
 def truth_frame(paths: list[Path]) -> pd.DataFrame:
@@ -74,17 +80,29 @@ def run_seed(seed: int, args: argparse.Namespace, tmp: Path) -> tuple[int | None
     from sonarlab.tune import candidates, select
 
     bottom = tmp / f"bottom-{seed}.mcap"
-    sl.sim.simulate("bottom-only", seed=1000 + seed, duration_s=90.0).write(bottom)
+    sl.sim.simulate(
+        "bottom-only", seed=1000 + seed, duration_s=90.0, noise_level=HARDER["noise_level"]
+    ).write(bottom)
     paths = []
     for k in range(args.logs):
         path = tmp / f"survey-{seed}-{k}.mcap"
-        sl.sim.simulate("survey", seed=100 * seed + k, duration_s=2.0 * args.scans + 0.05).write(path)
+        sl.sim.simulate("survey", seed=100 * seed + k, duration_s=2.0 * args.scans + 0.05, **HARDER).write(
+            path
+        )
         paths.append(path)
     logs = [sl.open_log(p) for p in paths]
     truth = truth_frame(paths)
     cands = candidates(logs, sl.open_log(bottom), budget=args.budget, seed=seed)
-    oracle = select(cands, truth).board.set_index("configuration")["agreement"]
+    board = select(cands, truth).board
+    oracle = board.set_index("configuration")["agreement"]
     best = float(oracle.max())
+    default = board.loc[board["default"], "agreement"]
+    print(
+        f"seed {seed}: on every scan, best {100 * best:.1f}%, median {100 * oracle.median():.1f}%, default "
+        f"{100 * float(default.iloc[0]) if len(default) else float('nan'):.1f}%; "
+        f"{int((oracle >= best - 0.02).sum())} of {len(oracle)} within 2 points of the best",
+        flush=True,
+    )
 
     def good(labels: pd.DataFrame) -> bool:
         try:

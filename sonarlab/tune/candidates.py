@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Final
+from typing import TYPE_CHECKING, Any, Final, TypeVar
 
 import numpy as np
 import numpy.typing as npt
@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 
 __all__ = ["CandidateLog", "Candidates", "ScanTimes", "candidates"]
 
+T = TypeVar("T")
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
 BoolArray = npt.NDArray[np.bool_]
@@ -250,7 +251,7 @@ def candidates(
             sha256=log.sha256(),
             path=str(log.path),
             scans={h: lay[k].times for h, lay in layouts.items()},
-            eps=tuple(e for e in eps[k] if e is not None),
+            eps=tuple(_filled(eps[k])),
         )
         for k, (log, _, _) in enumerate(loaded)
     )
@@ -263,10 +264,9 @@ def candidates(
         "features": spec.to_dict(),
         "alpha": alpha,
     }
-    assert all(m is not None for m in models)
     return Candidates(
         configurations=tuple(configs),
-        models=tuple(m for m in models if m is not None),
+        models=tuple(_filled(models)),
         logs=cand_logs,
         space=space,
         space_size=space.size(),
@@ -274,6 +274,13 @@ def candidates(
         seed=seed,
         bottom=bottom_info,
     )
+
+
+def _filled(values: list[T | None]) -> list[T]:
+    """The values, every one of which the loop over the groups has set."""
+    out = [v for v in values if v is not None]
+    assert len(out) == len(values), "a configuration was left out of its group"
+    return out
 
 
 def _stack(parts: list[FloatArray], width: int) -> FloatArray:
