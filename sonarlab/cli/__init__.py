@@ -25,8 +25,8 @@ import click
 from click.exceptions import NoArgsIsHelpError
 
 from sonarlab._version import __version__
-from sonarlab.cli import demo, evaluate, label, logs, model, plot, report, sim
 from sonarlab.cli.map import map_cmd
+from sonarlab.cli import demo, evaluate, label, logs, model, plot, report, sim, tune
 from sonarlab.errors import DataWarning, SonarlabError
 
 __all__ = ["OneLineUsageError", "SonarlabGroup", "main", "one_line"]
@@ -185,3 +185,4 @@ for _command in (
     demo.demo,
 ):
     main.add_command(_command)
+main.add_command(tune.tune_cmd)
