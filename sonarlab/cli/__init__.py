@@ -25,8 +25,8 @@ import click
 from click.exceptions import NoArgsIsHelpError
 
 from sonarlab._version import __version__
-from sonarlab.cli.map import map_cmd
 from sonarlab.cli import demo, evaluate, label, logs, model, plot, report, sim, tune
+from sonarlab.cli.map import map_cmd
 from sonarlab.errors import DataWarning, SonarlabError
 
 __all__ = ["OneLineUsageError", "SonarlabGroup", "main", "one_line"]
