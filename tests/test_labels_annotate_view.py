@@ -22,11 +22,11 @@ from sonarlab.criterion import BottomModel
 from sonarlab.errors import ConfigError
 from sonarlab.io import open_log
 from sonarlab.labels import LabelStore
-from sonarlab.labels.annotate import Annotator, annotate
+from sonarlab.labels.annotate import Annotator
 from sonarlab.labels.echo import colour_limits, echo_band, snap
 from sonarlab.labels.order import read_queue, scan_order
 from sonarlab.labels.scanindex import ScanIndex
-from sonarlab.labels.window import AnnotatorWindow
+from sonarlab.labels.window import AnnotatorWindow, annotate
 from sonarlab.scans import assemble_scans
 from sonarlab.sim import SimRun, simulate
 from sonarlab.types import PingBatch, Scan

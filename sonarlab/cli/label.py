@@ -209,7 +209,7 @@ def annotate_cmd(
             f"matplotlib's backend {backend!r} cannot open a window; "
             "run where a display is available, with e.g. MPLBACKEND=QtAgg or MPLBACKEND=TkAgg"
         )
-    from sonarlab.labels.annotate import annotate  # noqa: PLC0415
+    from sonarlab.labels.window import annotate  # noqa: PLC0415
 
     chosen = order or ("queue" if queue_file is not None else "time")
     if chosen == "queue" and queue_file is None:

@@ -9,8 +9,6 @@ holds the interactive annotator (matplotlib is imported only when it runs), and
 
 from __future__ import annotations
 
-# Eager, so that the function wins over its module's name (``sl.labels.annotate(...)``).
-from sonarlab.labels.annotate import annotate
 from sonarlab.labels.store import (
     HISTORY_COLUMNS,
     KINDS,
@@ -25,6 +23,9 @@ from sonarlab.labels.store import (
     default_annotator,
 )
 from sonarlab.labels.transfer import BadRow, ImportReport
+
+# Eager, so that the function wins over its module's name (``sl.labels.annotate(...)``).
+from sonarlab.labels.window import annotate
 
 __all__ = [
     "HISTORY_COLUMNS",

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
@@ -26,14 +27,17 @@ import numpy as np
 from sonarlab.errors import SonarlabError
 from sonarlab.labels.annotate import EXACT_KEY, KEYS, Annotator, describe_criterion, describe_label
 from sonarlab.labels.echo import ping_ranges
+from sonarlab.labels.order import Order, scan_order
+from sonarlab.labels.scanindex import ScanIndex
+from sonarlab.labels.store import LabelStore
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.backend_bases import Event
     from matplotlib.figure import Figure
 
-    from sonarlab.labels.scanindex import ScanIndex
-    from sonarlab.labels.store import LabelStore
+    from sonarlab.criterion import BottomModel
+    from sonarlab.io.base import Log
     from sonarlab.plot.fan import FanGeometry
 
 __all__ = ["WINDOW_SIZE_IN", "AnnotatorWindow", "session_figure"]
@@ -461,3 +465,88 @@ def _fill_box(ax: Axes, x0: float, x1: float, top: float, bottom: float) -> tupl
 def _help() -> str:
     keys = "   ".join(f"{k}: {v}" for k, v in KEYS.items())
     return f"click: pipe centre (snaps to the echo; hold {EXACT_KEY} to place exactly)\n{keys}"
+
+
+def annotate(
+    log: Log | str | Path,
+    store: LabelStore | str | Path,
+    *,
+    label_set: str = "default",
+    annotator: str | None = None,
+    half_angle_rad: float | None = None,
+    order: Order = "time",
+    queue: str | Path | None = None,
+    seed: int = 0,
+    bottom: BottomModel | str | Path | None = None,
+    session_scale: bool = False,
+    figure: Figure | None = None,
+) -> AnnotatorWindow:
+    """Open the annotator on a log: in a notebook cell, or in a window that :meth:`show` runs.
+
+    The log is read once into a :class:`ScanIndex` (pings spilled to a temporary file, read back
+    a scan at a time), the session resumes at the first scan of the order without a label, and
+    every mark is committed at once. In Jupyter with the ``ipympl`` widget backend
+    (``%matplotlib widget``, or ``ipympl`` installed: ``pip install 'sonarlab[notebook]'``) the
+    annotator runs in the cell: show the returned window as a cell's last expression. Anywhere
+    else without a display it draws its first scan as a still figure, and returns at once.
+
+    Args:
+        log: The log (a :class:`~sonarlab.io.base.Log` or a path for :func:`sonarlab.open_log`).
+        store: The label store (a :class:`LabelStore` or a path, opened for writing and created
+            when missing; closed by :meth:`AnnotatorWindow.close` when opened here).
+        label_set: The label set marks go to.
+        annotator: Who is marking (default ``$USER``).
+        half_angle_rad: As for :func:`sonarlab.assemble_scans`.
+        order: ``time``, ``random`` (seeded by ``seed``) or ``queue`` (needs ``queue``).
+        queue: A queue CSV (``log_sha256``, ``t_ns`` rows in rank order, from ``sonarlab label
+            queue``); given without ``order``, the queue's order is used.
+        seed: Seed of the random order.
+        bottom: A bottom model (or its JSON file): eps is shown once a scan is labelled.
+        session_scale: Start with the session's colour scale (the median of the scans' own)
+            instead of each scan's; ``c`` switches.
+        figure: A figure to draw in; default a new one for the current backend.
+
+    Returns:
+        The window: ``.annotator`` holds the logic, ``.figure`` the figure, ``.show()`` runs a
+        desktop window until it is closed, ``.close()`` ends the session.
+
+    Raises:
+        ConfigError: a bad order or queue.
+        ValueError: the log holds no scans.
+    """
+    from sonarlab.criterion import BottomModel  # noqa: PLC0415
+    from sonarlab.io import open_log  # noqa: PLC0415
+
+    opened = log if not isinstance(log, str | Path) else open_log(log)
+    model = bottom if bottom is None or isinstance(bottom, BottomModel) else BottomModel.load(bottom)
+    owned = not isinstance(store, LabelStore)
+    the_store = LabelStore(store) if not isinstance(store, LabelStore) else store
+    index: ScanIndex | None = None
+    try:
+        index = ScanIndex.build(opened, half_angle_rad)
+        if not len(index):
+            raise ValueError("the log holds no scans to annotate")
+        sha = the_store.register_log(opened)
+        if queue is not None and order == "time":
+            order = "queue"
+        chosen = scan_order(index, order, queue=queue, log_sha256=sha, seed=seed)
+        ann = Annotator(
+            the_store, index, sha, label_set=label_set, annotator=annotator, order=chosen.positions
+        )
+        ann.model = model
+        ann.resume()
+        if chosen.skipped:
+            ann.status = f"{len(chosen.skipped)} queue rows skipped (first: {chosen.skipped[0]})"
+        window = AnnotatorWindow(
+            ann,
+            figure=figure if figure is not None else session_figure(),
+            session_scale=session_scale,
+        )
+    except BaseException:
+        if index is not None:
+            index.close()
+        if owned:
+            the_store.close()
+        raise
+    window.owns(index, the_store if owned else None)
+    return window
