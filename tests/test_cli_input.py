@@ -181,7 +181,8 @@ def test_output_cut_short_by_its_reader_ends_quietly(tmp_path: Path) -> None:
     path = tmp_path / "long.csv"
     _long_sweep(path)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sonarlab", "scans", str(path)],
+        # -q: a progress bar on stderr (a slow machine passes tqdm's delay) is not what this checks
+        [sys.executable, "-m", "sonarlab", "-q", "scans", str(path)],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
     )
